@@ -1,0 +1,15 @@
+"""jaxplan: real-time multi-objective trajectory re-planning for the ABB IRB 120, in JAX.
+
+Public names (a contract: code outside the repository calls them):
+    irb120, Robot                      the robot model (``jaxplan.robot``)
+Submodules: robot, kinematics, geometry, envelope, dynamics, trajectory, objectives,
+prediction, moo, planner, realtime, scenarios, sim, provenance, cli.
+"""
+
+from jaxplan import _env
+
+_env.configure_xla_flags()
+
+from jaxplan.robot import Robot, irb120  # noqa: E402
+
+__version__ = "0.1.0"
