@@ -1,0 +1,27 @@
+"""Obstacle perception and prediction (paper section 3.1, eqs. 2-8; Fig. 7 baselines).
+
+Public names (a contract: code outside the repository calls them):
+    ca_model, CAModel                  constant-acceleration model (F, Q, H, R)
+    kf_predict, kf_update, kf_filter   Kalman filter steps and the scanned filter
+    kf_init, kf_track                  start from measurements; track with a start flag
+    forecast, forecast_state           mean and covariance on an arbitrary time grid
+Submodules: kalman, motion (ground-truth obstacle motion, crossing sampler), camera (Kinect-like
+sensor), lstm (JAX LSTM baseline), arima (statsmodels baseline; imported lazily, needs the
+``arima`` extra).
+
+This package does not import robot code (DESIGN.md section 4).
+"""
+
+from jaxplan.prediction.kalman import (
+    CAModel,
+    ca_model,
+    forecast,
+    forecast_state,
+    kf_filter,
+    kf_init,
+    kf_predict,
+    kf_track,
+    kf_update,
+    process_noise,
+    transition,
+)
