@@ -173,15 +173,19 @@ def _template(structure: tuple, dtype_name: str):
         '<body name="l0"><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>'
         + "".join(body) + "</body>" * (NUM_JOINTS + 1) + "</worldbody></mujoco>"
     )
-    m = mjx.put_model(mujoco.MjModel.from_xml_string(xml))
-    dtype = jnp.dtype(dtype_name)
+    # Concrete arrays even when first called under a jit trace (nothing traced may be cached).
+    with jax.ensure_compile_time_eval():
+        m = mjx.put_model(mujoco.MjModel.from_xml_string(xml))
+        return _cast_floats(m, jnp.dtype(dtype_name))
 
+
+def _cast_floats(tree, dtype):
     def cast(x):
         if isinstance(x, jax.Array) and jnp.issubdtype(x.dtype, jnp.floating):
             return x.astype(dtype)
         return x
 
-    return jax.tree_util.tree_map(cast, m)
+    return jax.tree_util.tree_map(cast, tree)
 
 
 def _rotation_to_quat(R: Array) -> Array:
@@ -239,19 +243,20 @@ def inverse_dynamics(robot: Robot, q, qd, qdd) -> Array:
     for x, n in ((q, "q"), (qd, "qd"), (qdd, "qdd")):
         _check_last(x, (NUM_JOINTS,), n)
     dtype = jnp.result_type(q.dtype, qd.dtype, qdd.dtype, robot.dtype)
-    robot_d = robot if robot.dtype == dtype else jax.tree_util.tree_map(
-        lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, robot)
+    robot_d = robot if robot.dtype == dtype else _cast_floats(robot, dtype)
     batch = jnp.broadcast_shapes(q.shape[:-1], qd.shape[:-1], qdd.shape[:-1])
     flat = [jnp.broadcast_to(x.astype(dtype), batch + (NUM_JOINTS,)).reshape((-1, NUM_JOINTS))
             for x in (q, qd, qdd)]
     m = dynamics_model(robot_d)
-    d0 = mjx.make_data(m)
+    d0 = _cast_floats(mjx.make_data(m), dtype)
 
     def one(qi, qdi, qddi):
         d = d0.replace(qpos=qi, qvel=qdi, qacc=qddi)
         return mjx.inverse(m, d).qfrc_inverse
 
-    tau = jax.vmap(one)(*flat)
+    # With x64 enabled, MJX's numpy constants promote float32 work to float64: return the dtype
+    # that was asked for.
+    tau = jax.vmap(one)(*flat).astype(dtype)
     return tau.reshape(batch + (NUM_JOINTS,))
 
 
