@@ -12,7 +12,8 @@ from jaxplan import _env
 
 _env.configure_xla_flags()
 
-from jaxplan import dynamics, kinematics, robot  # noqa: E402
+from jaxplan import dynamics, envelope, geometry, kinematics, robot  # noqa: E402
+from jaxplan.envelope import Obstacles, clearance  # noqa: E402
 from jaxplan.kinematics import fk, ik  # noqa: E402
 from jaxplan.robot import Robot, irb120  # noqa: E402
 

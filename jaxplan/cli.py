@@ -8,7 +8,9 @@ params/model on the host, one jitted call, save results with their provenance.
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
+import importlib.util
 import sys
 
 # name -> module implementing it. Keep in the order `jaxplan --help` should list them.
@@ -18,11 +20,17 @@ COMMANDS: dict[str, str] = {
 }
 
 
-def _first_line(doc: str | None) -> str:
-    return (doc or "").strip().splitlines()[0] if doc else ""
+def _docstring(module_name: str) -> str:
+    """A command module's docstring, read from its source without importing it."""
+    spec = importlib.util.find_spec(module_name)
+    if spec is None or spec.origin is None:
+        return ""
+    with open(spec.origin, encoding="utf-8") as fh:
+        return ast.get_docstring(ast.parse(fh.read())) or ""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser; only ``command``'s module is imported (``--help`` imports none)."""
     parser = argparse.ArgumentParser(
         prog="jaxplan",
         description=(
@@ -33,16 +41,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module_name in COMMANDS.items():
-        module = importlib.import_module(module_name)
-        doc = module.__doc__ or ""
+        doc = _docstring(module_name)
         p = sub.add_parser(
             name,
-            help=_first_line(doc),
-            description=doc.strip(),
+            help=doc.splitlines()[0] if doc else "",
+            description=doc,
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
-        module.add_arguments(p)
-        p.set_defaults(_run=module.run)
+        if name == command:
+            module = importlib.import_module(module_name)
+            module.add_arguments(p)
+            p.set_defaults(_run=module.run)
     return parser
 
 
@@ -50,7 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     from jaxplan import _env  # noqa: PLC0415
 
     _env.configure_xla_flags()
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(command if command in COMMANDS else None)
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
