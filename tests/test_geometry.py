@@ -258,7 +258,8 @@ def test_matches_mujoco_geom_distance(reference):
         total += len(ref)
     assert total >= 10_000
     # The sets really contain the cases they are named after.
-    assert np.all(out["crossing"][2] < 0) or np.all(out["crossing"][2] <= 1e-12)
+    _, cross, cross_ref, _ = out["crossing"]
+    np.testing.assert_allclose(cross_ref, -(cross[2] + cross[5]), atol=1e-12)  # segments meet
     assert np.sum(out["deep"][2] < 0) > 500
     assert np.abs(out["touching"][2]).max() < 1e-12
 
