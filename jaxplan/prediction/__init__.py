@@ -5,6 +5,7 @@ Public names (a contract: code outside the repository calls them):
     kf_predict, kf_update, kf_filter   Kalman filter steps and the scanned filter
     kf_init, kf_track                  start from measurements; track with a start flag
     forecast, forecast_state           mean and covariance on an arbitrary time grid
+    crossing                           obstacle scenario through a given point at a given time
 Submodules: kalman, motion (ground-truth obstacle motion, crossing sampler), camera (Kinect-like
 sensor), lstm (JAX LSTM baseline), arima (statsmodels baseline; imported lazily, needs the
 ``arima`` extra).
@@ -25,3 +26,5 @@ from jaxplan.prediction.kalman import (
     process_noise,
     transition,
 )
+from jaxplan.prediction import camera, motion  # noqa: E402
+from jaxplan.prediction.motion import crossing  # noqa: E402
