@@ -1,0 +1,159 @@
+"""The MMOPSO skeleton shared by :mod:`jaxplan.moo.mmopso` and :mod:`jaxplan.moo.r2smmopso`.
+
+One iteration (PlatEMO's MMOPSO main loop):
+
+1. pbest of weight vector ``k``: the archive member with the smallest PBI value
+   ``d1 + theta d2`` w.r.t. the unit weight vector and the ideal point; particle ``i`` uses
+   weight ``i mod K``. gbest: a uniformly random archive member per particle.
+2. velocity: ``w v + C1 r1 (pbest - x)`` with probability ``p_pbest`` (convergence search), else
+   ``w v + C2 r2 (gbest - x)`` (diversity search); ``r1, r2 ~ U(0, 1)`` and
+   ``C1, C2 ~ U(c_low, c_high)`` per particle. Optional Gaussian mutation (eq. 18).
+   Positions are clipped to the bounds (velocities kept, as PlatEMO).
+3. archive update with the particles (``select``).
+4. evolutionary search on the archive: member ``i`` is paired with a random member of the
+   better half of the (sorted) archive, one SBX child + polynomial mutation each; archive update.
+
+Left out from PlatEMO: the initial ``Classification`` step that re-draws random solutions for
+empty sub-regions (it only re-initialises; we start from the random/warm-start swarm).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+
+from jaxplan.moo import _common
+from jaxplan.moo.pareto_archive import Archive, concat
+from jaxplan.moo.problem import Problem, evaluate
+from jaxplan.moo.variation import ga_half, gaussian_mutation
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class State:
+    """State of MMOPSO / R2SMMOPSO.
+
+    Attributes:
+        x, velocity: ``(P, n)`` particle positions and velocities.
+        f, violation: ``(P, m)``, ``(P,)`` the particles' objectives and total violation.
+        archive: the external archive (``A`` rows, sorted by the selection score).
+        ideal: ``(m,)`` running ideal point over feasible evaluations (``inf`` until one is seen).
+        iteration: int32, iterations done.
+        num_iterations: int32, the planned ``GEN`` (eq. 17).
+        evaluations: int32, objective evaluations used.
+    """
+
+    x: jax.Array
+    velocity: jax.Array
+    f: jax.Array
+    violation: jax.Array
+    archive: Archive
+    ideal: jax.Array
+    iteration: jax.Array
+    num_iterations: jax.Array
+    evaluations: jax.Array
+
+
+Select = Callable[[jax.Array, Archive, jax.Array], Archive]  # (key, candidates, z) -> archive
+
+
+def init(key, problem: Problem, select: Select, *, num_particles: int, archive_size: int,
+         num_iterations: int, x0=None, x0_valid=None) -> State:
+    _common.check_sizes(num_particles, archive_size, num_iterations)
+    k_x, k_sel = jax.random.split(key)
+    X, extra = _common.initial_positions(k_x, problem, num_particles, x0, x0_valid)
+    cand, n_eval = _common.evaluated_candidates(problem, X, extra)
+    m = problem.num_objectives
+    ideal = _common.update_ideal(jnp.full((m,), jnp.inf, X.dtype), cand.f, cand.violation, cand.valid)
+    cand = _common.pad(cand, archive_size)
+    arch = select(k_sel, cand, _common.ideal_used(ideal, cand))
+    P = num_particles
+    return State(x=X, velocity=jnp.zeros_like(X), f=cand.f[:P], violation=cand.violation[:P],
+                 archive=arch, ideal=ideal, iteration=jnp.int32(0),
+                 num_iterations=jnp.int32(num_iterations), evaluations=n_eval)
+
+
+def pbi_pbest(archive: Archive, W, z, theta):
+    """Index of each weight vector's pbest in the archive: argmin of PBI ``d1 + theta d2``.
+
+    Args:
+        archive: ``A`` rows.
+        W: ``(K, m)`` weights (normalised to unit length here).
+        z: ``(m,)`` ideal point.
+        theta: PBI penalty (5 in PlatEMO).
+
+    Returns:
+        ``(K,)`` int.
+    """
+    Wn = W / jnp.linalg.norm(W, axis=1, keepdims=True)
+    Fz = archive.f - z[None, :]
+    d1 = Fz @ Wn.T
+    d2 = jnp.sqrt(jnp.maximum(jnp.sum(Fz ** 2, axis=1, keepdims=True) - d1 ** 2, 0))
+    pbi = d1 + theta * d2
+    pbi = jnp.where(archive.valid[:, None] & ~jnp.isnan(pbi), pbi, jnp.inf)
+    return jnp.argmin(pbi, axis=0)
+
+
+def random_member(key, valid, shape):
+    """Uniformly random indices of valid rows."""
+    return jax.random.categorical(key, jnp.where(valid, 0.0, -jnp.inf), shape=shape)
+
+
+def step(key, state: State, problem: Problem, select: Select, *, W, inertia, c_low, c_high,
+         p_pbest, pbi_theta, eta_c, p_c, eta_m, p_m, mutation_rate=None,
+         mutation_form: str = "midpoint"):
+    """One MMOPSO iteration; ``inertia`` is a scalar or ``(P, 1)``; ``mutation_rate=None`` turns
+    the Gaussian mutation of eq. (18) off. Returns ``(state, trace_row)``."""
+    P, n = state.x.shape
+    dt = state.x.dtype
+    lo, hi = jnp.asarray(problem.lower, dt), jnp.asarray(problem.upper, dt)
+    keys = jax.random.split(key, 11)
+    A = state.archive
+    z = _common.ideal_used(state.ideal, A)
+
+    # 1. leaders
+    pidx = pbi_pbest(A, W, z, pbi_theta)[jnp.arange(P) % W.shape[0]]
+    gidx = random_member(keys[0], A.valid, (P,))
+    PB, GB = A.x[pidx], A.x[gidx]
+
+    # 2. velocity and position
+    r1 = jax.random.uniform(keys[1], (P, 1), dt)
+    r2 = jax.random.uniform(keys[2], (P, 1), dt)
+    C1 = jax.random.uniform(keys[3], (P, 1), dt, c_low, c_high)
+    C2 = jax.random.uniform(keys[4], (P, 1), dt, c_low, c_high)
+    use_pbest = jax.random.uniform(keys[5], (P, 1), dt) < p_pbest
+    inertia = jnp.asarray(inertia, dt)
+    vel = inertia * state.velocity + jnp.where(use_pbest, C1 * r1 * (PB - state.x),
+                                               C2 * r2 * (GB - state.x))
+    x_new = state.x + vel
+    if mutation_rate is not None:
+        mutate = jax.random.uniform(keys[6], (P, 1), dt) < mutation_rate
+        x_new = jnp.where(mutate, gaussian_mutation(keys[7], PB, GB, mutation_form), x_new)
+        vel = jnp.where(mutate, -state.velocity, vel)
+    x_new = jnp.clip(x_new, lo, hi)
+    F, V = evaluate(problem, x_new)
+    ones = jnp.ones((P,), bool)
+    ideal = _common.update_ideal(state.ideal, F, V, ones)
+
+    # 3. archive update with the swarm
+    A = select(keys[8], concat(A, Archive(x_new, F, V, ones)), _common.ideal_used(ideal, A))
+
+    # 4. evolutionary search on the archive
+    size = A.valid.shape[0]
+    n_valid = jnp.sum(A.valid)
+    half = jnp.maximum((n_valid + 1) // 2, 1)
+    u = jax.random.uniform(keys[9], (size,), dt)
+    mate = jnp.minimum(jnp.floor(u * half).astype(jnp.int32), half - 1)
+    child = ga_half(keys[10], A.x, A.x[mate], lo, hi, eta_c, p_c, eta_m, p_m)
+    Fc, Vc = evaluate(problem, child)
+    ideal = _common.update_ideal(ideal, Fc, Vc, A.valid)
+    k_sel2 = jax.random.fold_in(keys[8], 1)
+    A = select(k_sel2, concat(A, Archive(child, Fc, Vc, A.valid)), _common.ideal_used(ideal, A))
+
+    new = State(x=x_new, velocity=vel, f=F, violation=V, archive=A, ideal=ideal,
+                iteration=state.iteration + 1, num_iterations=state.num_iterations,
+                evaluations=state.evaluations + P + n_valid.astype(jnp.int32))
+    return new, _common.trace_row(new, W, inertia)

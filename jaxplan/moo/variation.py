@@ -1,0 +1,98 @@
+"""Variation operators: SBX crossover, polynomial mutation (as PlatEMO's OperatorGA/OperatorGAhalf
+write them), and the Gaussian (bare-bones) mutation of eq. (18).
+
+All take explicit keys and work on ``(N, n)`` batches; bounds are ``(n,)``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def sbx(key, P1, P2, eta_c, p_c):
+    """Simulated binary crossover (Deb & Agrawal 1995), PlatEMO's variant.
+
+    Each variable is crossed with probability 1/2 and each pair with probability ``p_c``; the
+    spread factor ``beta`` gets a random sign (so the two children are swapped per variable).
+
+    Args:
+        key: PRNG key.
+        P1, P2: ``(N, n)`` parents.
+        eta_c: distribution index (PlatEMO disC, default 20).
+        p_c: crossover probability per pair (PlatEMO proC, default 1).
+
+    Returns:
+        ``(C1, C2)`` children, each ``(N, n)``, not yet clipped to bounds.
+    """
+    N, n = P1.shape
+    dt = P1.dtype
+    k_mu, k_sign, k_var, k_pair = jax.random.split(key, 4)
+    mu = jax.random.uniform(k_mu, (N, n), dt)
+    e = 1.0 / (jnp.asarray(eta_c, dt) + 1)
+    beta = jnp.where(mu <= 0.5, (2 * mu) ** e, (2 - 2 * mu) ** (-e))
+    beta = beta * jnp.where(jax.random.bernoulli(k_sign, 0.5, (N, n)), -1, 1).astype(dt)
+    beta = jnp.where(jax.random.uniform(k_var, (N, n), dt) < 0.5, 1, beta)
+    beta = jnp.where(jax.random.uniform(k_pair, (N, 1), dt) > p_c, 1, beta)
+    mid, half = (P1 + P2) / 2, (P1 - P2) / 2
+    return mid + beta * half, mid - beta * half
+
+
+def polynomial_mutation(key, X, lower, upper, eta_m, p_m):
+    """Polynomial mutation (Deb & Goyal 1996), PlatEMO's variant; clips to the bounds first.
+
+    Args:
+        key: PRNG key.
+        X: ``(N, n)``.
+        lower, upper: ``(n,)`` bounds.
+        eta_m: distribution index (PlatEMO disM, default 20).
+        p_m: expected number of mutated variables (PlatEMO proM, default 1): rate ``p_m / n``.
+
+    Returns:
+        ``(N, n)`` mutated, within bounds.
+    """
+    N, n = X.shape
+    dt = X.dtype
+    k_site, k_mu = jax.random.split(key)
+    site = jax.random.uniform(k_site, (N, n), dt) < p_m / n
+    mu = jax.random.uniform(k_mu, (N, n), dt)
+    X = jnp.clip(X, lower, upper)
+    span = upper - lower
+    safe = jnp.where(span > 0, span, 1)
+    e = jnp.asarray(eta_m, dt) + 1
+    lo_part = (2 * mu + (1 - 2 * mu) * (1 - (X - lower) / safe) ** e) ** (1 / e) - 1
+    hi_part = 1 - (2 * (1 - mu) + 2 * (mu - 0.5) * (1 - (upper - X) / safe) ** e) ** (1 / e)
+    delta = jnp.where(mu <= 0.5, lo_part, hi_part)
+    X = jnp.where(site & (span > 0), X + span * delta, X)
+    return jnp.clip(X, lower, upper)
+
+
+def ga_half(key, P1, P2, lower, upper, eta_c, p_c, eta_m, p_m):
+    """One child per parent pair: SBX (first child) then polynomial mutation (PlatEMO OperatorGAhalf)."""
+    k1, k2 = jax.random.split(key)
+    C1, _ = sbx(k1, P1, P2, eta_c, p_c)
+    return polynomial_mutation(k2, C1, lower, upper, eta_m, p_m)
+
+
+def gaussian_mutation(key, x_pb, x_gb, form: str = "midpoint"):
+    """Bare-bones Gaussian sampling of eq. (18).
+
+    ``form="midpoint"`` (default, DESIGN.md): ``N((x_pb + x_gb)/2, |x_gb - x_pb|)`` per variable.
+    ``form="printed"``: the paper's printed mean ``(x_gb - x_pb)/2`` (a typo, kept selectable).
+
+    Args:
+        key: PRNG key.
+        x_pb, x_gb: ``(N, n)`` pbest and gbest positions.
+        form: "midpoint" or "printed" (static).
+
+    Returns:
+        ``(N, n)`` samples (not clipped).
+    """
+    if form == "midpoint":
+        mean = (x_pb + x_gb) / 2
+    elif form == "printed":
+        mean = (x_gb - x_pb) / 2
+    else:
+        raise ValueError(f"gaussian_mutation: form must be 'midpoint' or 'printed', got {form!r}")
+    std = jnp.abs(x_gb - x_pb)
+    return mean + std * jax.random.normal(key, x_pb.shape, x_pb.dtype)
