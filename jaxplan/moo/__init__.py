@@ -3,6 +3,7 @@
 Public names (a contract):
     Problem                      box-bounded problem pytree (``fn``, ``lower``, ``upper``, ``num_objectives``, ``data``)
     uf, uf_front, uf_bounds      CEC 2009 UF1-UF10 and their true fronts
+    uf_family                    several UF problems as one batched Problem (one compile)
     archive                      ``archive(state) -> (X, F, valid)`` of any optimiser's state
     Archive, Trace               archive pytree; per-iteration trace of ``run``
     non_dominated, dominates, dominance_matrix, nondominated_rank, crowding_distance
@@ -23,7 +24,7 @@ from jaxplan.moo.dominance import (
     nondominated_rank,
 )
 from jaxplan.moo.indicators import hypervolume, hypervolume_host, igd, r2_contributions, r2_indicator
-from jaxplan.moo.uf import uf, uf_bounds, uf_front
+from jaxplan.moo.uf import uf, uf_bounds, uf_family, uf_front
 from jaxplan.moo.pareto_archive import Archive
 from jaxplan.moo._common import Trace, archive
 from jaxplan.moo import mmopso, mopso, nsga2, r2smmopso
@@ -31,6 +32,6 @@ from jaxplan.moo import mmopso, mopso, nsga2, r2smmopso
 __all__ = [
     "Problem", "evaluate", "das_dennis", "uniform_weights", "crowding_distance",
     "dominance_matrix", "dominates", "non_dominated", "nondominated_rank", "hypervolume",
-    "hypervolume_host", "igd", "r2_contributions", "r2_indicator", "uf", "uf_bounds", "uf_front",
+    "hypervolume_host", "igd", "r2_contributions", "r2_indicator", "uf", "uf_bounds", "uf_family", "uf_front",
     "Archive", "Trace", "archive", "mmopso", "mopso", "nsga2", "r2smmopso",
 ]

@@ -64,14 +64,14 @@ class Problem:
         lo, hi = _concrete(self.lower), _concrete(self.upper)
         if lo is None or hi is None:
             return  # traced or placeholder leaves: nothing to check on the host
-        if lo.ndim != 1 or hi.ndim != 1 or lo.shape != hi.shape or lo.size == 0:
+        if lo.ndim < 1 or lo.shape != hi.shape or lo.size == 0:
             raise ValueError(
-                f"Problem.lower and Problem.upper must be 1-D arrays of the same non-zero length, "
-                f"got shapes {lo.shape} and {hi.shape}")
+                f"Problem.lower and Problem.upper must be (n,) arrays of the same non-zero length "
+                f"(or (..., n) for a batch of problems), got shapes {lo.shape} and {hi.shape}")
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise ValueError("Problem bounds must be finite")
         if np.any(lo > hi):
-            bad = np.flatnonzero(lo > hi).tolist()
+            bad = np.argwhere(lo > hi).tolist()
             raise ValueError(f"Problem bounds have lower > upper at indices {bad}; need lower <= upper")
 
     @property

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import jax.numpy as jnp
+from jax import lax
 
 from jaxplan.moo.problem import Problem
 from jaxplan.moo.weights import das_dennis, num_das_dennis
@@ -225,3 +226,45 @@ def uf_front(k: int, n: int = 1000) -> np.ndarray:
         keep = ~((W[:, 0] > (1 - W[:, 2]) / 4 + 1e-12) & (W[:, 0] < 3 * (1 - W[:, 2]) / 4 - 1e-12))
         return W[keep]
     return W / np.linalg.norm(W, axis=1, keepdims=True)
+
+
+def _family_fn(m):
+    ks = [k for k in _FNS if (3 if k >= 8 else 2) == m]
+
+    def fn(x, data):
+        return lax.switch(data - ks[0], [_FNS[k] for k in ks], x)
+
+    return fn
+
+
+_FAMILY = {2: _family_fn(2), 3: _family_fn(3)}
+
+
+def uf_family(ks, n_var: int = 30, dtype=None) -> Problem:
+    """A batch of UF problems with the same objective count as ONE problem pytree.
+
+    ``fn(x, data)`` dispatches on ``data`` (the UF number) with ``lax.switch``, so a whole study
+    over UF1-UF7 (or UF8-UF10) compiles once; under vmap every branch is evaluated and the right
+    one selected (evaluation is cheap next to the archive updates).
+
+    Args:
+        ks: UF numbers, all in 1..7 or all in 8..10.
+        n_var: decision variables.
+        dtype: bounds dtype.
+
+    Returns:
+        Problem whose leaves have a leading ``(len(ks),)`` axis: vmap a run over it with
+        ``in_axes=0`` for the problem.
+    """
+    ks = [int(k) for k in ks]
+    ms = {3 if k >= 8 else 2 for k in ks}
+    if not ks or len(ms) != 1:
+        raise ValueError(f"uf_family: ks must be non-empty and all 2- or all 3-objective, got {ks}")
+    for k in ks:
+        _check(k, n_var)
+    m = ms.pop()
+    lo = np.stack([uf_bounds(k, n_var)[0] for k in ks])
+    hi = np.stack([uf_bounds(k, n_var)[1] for k in ks])
+    dt = dtype or jnp.result_type(float)
+    return Problem(fn=_FAMILY[m], lower=jnp.asarray(lo, dt), upper=jnp.asarray(hi, dt),
+                   num_objectives=m, data=jnp.asarray(ks, jnp.int32))
