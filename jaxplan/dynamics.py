@@ -8,7 +8,10 @@ URDF inertials, and capsule geoms equal to the envelope. The dynamics model has 
 disabled (the planner has its own collision model; DESIGN.md section 6: MJX inverse dynamics
 would otherwise run collision first).
 
-:func:`inverse_dynamics` runs ``mujoco.mjx.inverse`` (tau = M(q) qdd + c(q, qd) + g(q)). The MJX
+:func:`inverse_dynamics` runs the smooth-dynamics kernels of ``mujoco.mjx.inverse``
+(kinematics, com_pos, crb, com_vel, rne, mul_m: tau = M(q) qdd + c(q, qd) + g(q)) and skips the
+collision, constraint, sensor and passive-force stages, which this model does not have (faster
+to compile; tested equal to the C ``mj_inverse``). The MJX
 model's *structure* (tree, joint types) comes from a MuJoCo model compiled once per robot
 structure; its *numbers* -- joint origins, masses, centres of mass, inertias (diagonalised here by
 ``eigh``, as MuJoCo's compiler does for ``fullinertia``), gravity -- are taken from the Robot's
@@ -251,8 +254,15 @@ def inverse_dynamics(robot: Robot, q, qd, qdd) -> Array:
     d0 = _cast_floats(mjx.make_data(m), dtype)
 
     def one(qi, qdi, qddi):
+        # The smooth-dynamics part of mjx.inverse (no collision, constraints, sensors, passive
+        # forces: the model has none): tau = M(q) qdd + bias(q, qd) with MJX's own kernels.
         d = d0.replace(qpos=qi, qvel=qdi, qacc=qddi)
-        return mjx.inverse(m, d).qfrc_inverse
+        d = mjx.kinematics(m, d)
+        d = mjx.com_pos(m, d)
+        d = mjx.crb(m, d)
+        d = mjx.com_vel(m, d)
+        d = mjx.rne(m, d)
+        return d.qfrc_bias + mjx.mul_m(m, d, qddi)
 
     # With x64 enabled, MJX's numpy constants promote float32 work to float64: return the dtype
     # that was asked for.

@@ -1,0 +1,260 @@
+"""Scenarios for the real-time loop: a robot task, obstacles on their true paths, a camera.
+
+Layer 8 of DESIGN.md section 4 (with ``realtime``).
+
+A :class:`Scenario` holds the start and goal configurations, each obstacle's *true* motion
+(positions and velocities on a fine time grid, interpolated by cubic Hermite splines in
+:func:`obstacle_state`), radii with a padding mask (1-3 obstacles in padded arrays), and the
+camera (:class:`jaxplan.prediction.camera.Camera`). Scenarios are pytrees; a batch is a Scenario
+whose leaves have a leading axis (:func:`sample`), which ``jax.vmap`` maps over.
+
+The paper's task (section 5): the end effector goes from (24, 112, 14) mm to (-32, 553, -31) mm.
+In the robot's base frame the first point lies 0.11 m from the base axis, 14 mm above the floor,
+inside the base itself, so the points must be in a work-object frame that the paper does not
+give. :data:`PAPER_WOBJ` is ours: a translation (0.30, -0.28, 0.25) m from the base frame, no
+rotation, which puts both points 0.33-0.36 m in front of the robot at 0.22-0.26 m height; the
+tool points straight down (flange z = -z of the base; flange x = -x of the base), the TCP is the
+flange (the paper gives no tool). The IK branch is the one nearest to an elbow-up, wrist-down
+reference pose.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplan import kinematics, trajectory
+from jaxplan.envelope import Obstacles, self_clearance
+from jaxplan.prediction import camera as camera_mod
+from jaxplan.prediction import motion
+from jaxplan.robot import Robot, irb120
+
+Array = jax.Array
+
+# The paper's task points (mm) and our work-object frame (m) for them.
+PAPER_START_MM = (24.0, 112.0, 14.0)
+PAPER_GOAL_MM = (-32.0, 553.0, -31.0)
+PAPER_WOBJ = (0.30, -0.28, 0.25)
+TOOL_DOWN = ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0))  # R_base_flange
+_Q_REF = (0.0, 0.3, 0.3, 0.0, 1.0, 0.0)  # elbow up, wrist pointing down
+
+
+def _static(default=dataclasses.MISSING):
+    return dataclasses.field(default=default, metadata={"static": True})
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """One re-planning scenario (batch it by giving every leaf a leading axis).
+
+    Attributes:
+        q_start: ``(6,)`` start configuration (rad); the robot starts at rest.
+        q_goal: ``(6,)`` goal configuration (rad).
+        obstacle_p: ``(N, O, 3)`` true obstacle positions at ``t_i = i * truth_dt`` (m).
+        obstacle_v: ``(N, O, 3)`` true velocities (m/s).
+        obstacle_radius: ``(O,)`` m.
+        obstacle_mask: ``(O,)`` bool, False for padding.
+        camera: the sensor (rate, noise, dropouts, latency).
+        truth_dt: static, spacing of the truth grid (s).
+        name: static label.
+    """
+
+    q_start: Array
+    q_goal: Array
+    obstacle_p: Array
+    obstacle_v: Array
+    obstacle_radius: Array
+    obstacle_mask: Array
+    camera: camera_mod.Camera
+    truth_dt: float = _static(0.01)
+    name: str = _static("scenario")
+
+    @property
+    def duration(self) -> float:
+        """Length of the truth grid (s): the longest a run of this scenario can last."""
+        return (self.obstacle_p.shape[-3] - 1) * self.truth_dt
+
+    @property
+    def num_obstacles(self) -> int:
+        return self.obstacle_radius.shape[-1]
+
+
+def obstacle_state(scenario: Scenario, t) -> tuple[Array, Array]:
+    """True obstacle positions and velocities at times ``t`` (cubic Hermite interpolation).
+
+    Args:
+        scenario: one scenario (unbatched).
+        t: times (s), any shape; clamped to the truth grid.
+
+    Returns:
+        ``p, v``: ``t.shape + (O, 3)``.
+    """
+    P, V = scenario.obstacle_p, scenario.obstacle_v
+    h = scenario.truth_dt
+    t = jnp.clip(jnp.asarray(t, P.dtype), 0.0, scenario.duration)
+    i = jnp.clip(jnp.floor(t / h).astype(jnp.int32), 0, P.shape[0] - 2)
+    u = ((t - i * h) / h)[..., None, None]
+    p0, p1, v0, v1 = P[i], P[i + 1], V[i] * h, V[i + 1] * h
+    u2, u3 = u * u, u * u * u
+    p = (2 * u3 - 3 * u2 + 1) * p0 + (u3 - 2 * u2 + u) * v0 + (-2 * u3 + 3 * u2) * p1 + (u3 - u2) * v1
+    v = ((6 * u2 - 6 * u) * p0 + (3 * u2 - 4 * u + 1) * v0 + (-6 * u2 + 6 * u) * p1 + (3 * u2 - 2 * u) * v1) / h
+    return p, v
+
+
+def obstacles_at(scenario: Scenario, t) -> Obstacles:
+    """The scenario's obstacles at one time ``t`` (scalar) as spheres."""
+    p, _ = obstacle_state(scenario, t)
+    return Obstacles(a=p, b=p, radius=scenario.obstacle_radius, mask=scenario.obstacle_mask)
+
+
+def tool_down_pose(p) -> np.ndarray:
+    """Flange pose ``(4, 4)`` at base-frame point ``p`` (m) with the tool pointing down."""
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(TOOL_DOWN)
+    T[:3, 3] = np.asarray(p, float)
+    return T
+
+
+def paper_task_configurations(robot: Robot | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Start and goal configurations of the paper's task in :data:`PAPER_WOBJ` (rad)."""
+    robot = irb120(jnp.float64 if jax.config.read("jax_enable_x64") else None) if robot is None else robot
+    wobj = np.asarray(PAPER_WOBJ)
+    qs, ok_s = kinematics.ik_nearest(robot, tool_down_pose(wobj + np.asarray(PAPER_START_MM) / 1000), jnp.asarray(_Q_REF))
+    qg, ok_g = kinematics.ik_nearest(robot, tool_down_pose(wobj + np.asarray(PAPER_GOAL_MM) / 1000), qs)
+    if not (bool(ok_s) and bool(ok_g)):
+        raise ValueError("the paper's task points are not reachable in PAPER_WOBJ")
+    return np.asarray(qs, float), np.asarray(qg, float)
+
+
+def nominal_duration(robot: Robot, q_start, q_goal, scale=0.5) -> float:
+    """Duration (s) of the rest-to-rest quintic between two configurations at ``scale`` x limits."""
+    return float(trajectory.rest_to_rest_time(robot, jnp.asarray(q_goal) - jnp.asarray(q_start), scale))
+
+
+def _truth_grid(duration: float, truth_dt: float) -> jnp.ndarray:
+    n = int(round(duration / truth_dt)) + 1
+    return jnp.arange(n) * truth_dt
+
+
+def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, speed=(0.25, 0.25),
+               cross_fraction: float = 0.5, duration: float = 12.0, truth_dt: float = 0.01,
+               camera: camera_mod.Camera | None = None, robot: Robot | None = None) -> Scenario:
+    """The paper's grasping task with one obstacle that crosses the nominal path mid-motion.
+
+    The nominal path is the rest-to-rest quintic between the task's start and goal at half the
+    Table 2 limits (:func:`nominal_duration`). The obstacle (a sphere, hand-sized by default)
+    passes in a straight, nearly horizontal line, at ``speed`` (m/s, a (lo, hi) range sampled
+    from ``seed``), through the flange's nominal position at ``cross_fraction`` of the nominal
+    duration, at that same time. Seeds change its direction and speed.
+
+    Raises:
+        ValueError: for a non-positive radius, duration or truth_dt, or cross_fraction outside (0, 1).
+    """
+    if not obstacle_radius > 0:
+        raise ValueError(f"obstacle_radius must be > 0 (m), got {obstacle_radius}")
+    if not (duration > 0 and truth_dt > 0):
+        raise ValueError(f"duration and truth_dt must be > 0 (s), got {duration}, {truth_dt}")
+    if not 0 < cross_fraction < 1:
+        raise ValueError(f"cross_fraction must be in (0, 1), got {cross_fraction}")
+    robot = irb120() if robot is None else robot
+    qs, qg = paper_task_configurations(robot)
+    T_nom = nominal_duration(robot, qs, qg)
+    plan = trajectory.through_vias(qs, np.zeros(6), np.zeros(6), np.zeros((0, 6)), qg, np.array([T_nom]))
+    t_cross = cross_fraction * T_nom
+    q_cross = trajectory.sample(plan, jnp.asarray([t_cross]))[0][0]
+    point = kinematics.flange(robot, q_cross)[:3, 3]
+    ts = _truth_grid(duration, truth_dt)
+    params = motion.CrossingParams(speed=speed, vertical=0.1, acc_std=0.0)
+    m = motion.crossing(jax.random.PRNGKey(seed), point, t_cross, ts, params)
+    cam = camera_mod.kinect() if camera is None else camera
+    dtype = robot.dtype
+    return Scenario(
+        q_start=jnp.asarray(qs, dtype), q_goal=jnp.asarray(qg, dtype),
+        obstacle_p=m.p[:, None, :].astype(dtype), obstacle_v=m.v[:, None, :].astype(dtype),
+        obstacle_radius=jnp.asarray([obstacle_radius], dtype), obstacle_mask=jnp.ones((1,), bool),
+        camera=cam, truth_dt=truth_dt, name="paper_task",
+    )
+
+
+_MOTION_NAMES = ("line", "min_jerk_reach", "sinusoidal", "random_smooth")
+
+
+def _random_configuration(key, robot: Robot, n_candidates: int = 16) -> Array:
+    """A random reachable configuration clear of self-collision with the tool above the floor."""
+    lo = jnp.asarray([-2.0, -0.6, -1.2, -1.5, -1.6, -2.0], robot.dtype)
+    hi = jnp.asarray([2.0, 1.2, 0.9, 1.5, 1.6, 2.0], robot.dtype)
+    cand = jax.random.uniform(key, (n_candidates, 6), robot.dtype, lo, hi)
+    self_ok = self_clearance(robot, cand) > 0.01
+    z = kinematics.fk_positions(robot, cand)[:, 6, 2]
+    reach = jnp.linalg.norm(kinematics.fk_positions(robot, cand)[:, 6, :2], axis=-1)
+    ok = self_ok & (z > 0.12) & (reach > 0.25)
+    return cand[jnp.argmax(ok)]
+
+
+def sample(key, n: int, *, max_obstacles: int = 3, duration: float = 12.0, truth_dt: float = 0.01,
+           radius=(0.04, 0.10), noise_scale=(0.5, 2.0), dropout=(0.0, 0.15),
+           robot: Robot | None = None) -> Scenario:
+    """A batch of ``n`` random scenarios from one key (leaves get a leading axis ``n``).
+
+    Each scenario: random start and goal configurations (reachable, tool above 0.12 m, no
+    self-collision), 1 to ``max_obstacles`` spherical obstacles (the rest masked), each crossing
+    the nominal start-goal path at a random point and time with a random motion model among
+    ``line``, ``min_jerk_reach``, ``sinusoidal``, ``random_smooth`` (translated so it passes the
+    point at that time), radii in ``radius`` (m), camera noise scaled by a factor in
+    ``noise_scale`` and dropout probability in ``dropout``.
+
+    Raises:
+        ValueError: for ``n < 1``, ``max_obstacles < 1`` or bad ranges.
+    """
+    if n < 1 or max_obstacles < 1:
+        raise ValueError(f"n and max_obstacles must be >= 1, got {n}, {max_obstacles}")
+    if not (0 < radius[0] <= radius[1]) or not (0 < noise_scale[0] <= noise_scale[1]) or not (0 <= dropout[0] <= dropout[1] < 1):
+        raise ValueError("radius, noise_scale must be 0 < lo <= hi; dropout 0 <= lo <= hi < 1")
+    robot = irb120() if robot is None else robot
+    ts = _truth_grid(duration, truth_dt).astype(robot.dtype)
+    base_cam = camera_mod.kinect(dtype=robot.dtype)
+
+    def one(key):
+        ks, kg, kn, kobs, kcam = jax.random.split(key, 5)
+        qs = _random_configuration(ks, robot)
+        qg = _random_configuration(kg, robot)
+        T_nom = trajectory.rest_to_rest_time(robot, qg - qs, 0.5)
+        plan = trajectory.through_vias(qs, jnp.zeros(6), jnp.zeros(6), jnp.zeros((0, 6)), qg, T_nom[None])
+        num = jax.random.randint(kn, (), 1, max_obstacles + 1)
+
+        def obstacle(k):
+            kf, km, kp, kr = jax.random.split(k, 4)
+            frac = jax.random.uniform(kf, (), robot.dtype, 0.2, 0.8)
+            t_cross = frac * T_nom
+            q_cross = trajectory.sample(plan, t_cross[None])[0][0]
+            point = kinematics.fk_positions(robot, q_cross)[jax.random.randint(kp, (), 4, 7)]
+            motions = [motion.crossing(km, point, t_cross, ts, model=name) for name in _MOTION_NAMES]
+            which = jax.random.randint(jax.random.fold_in(km, 7), (), 0, len(_MOTION_NAMES))
+            p = jnp.stack([m.p for m in motions])[which]
+            v = jnp.stack([m.v for m in motions])[which]
+            r = jax.random.uniform(kr, (), robot.dtype, radius[0], radius[1])
+            return p, v, r
+
+        p, v, r = jax.vmap(obstacle)(jax.random.split(kobs, max_obstacles))
+        mask = jnp.arange(max_obstacles) < num
+        kc1, kc2 = jax.random.split(kcam)
+        scale = jax.random.uniform(kc1, (), robot.dtype, noise_scale[0], noise_scale[1])
+        cam = dataclasses.replace(
+            base_cam,
+            axial_c0=base_cam.axial_c0 * scale, axial_c1=base_cam.axial_c1 * scale,
+            lateral_px=base_cam.lateral_px * scale, centroid_std=base_cam.centroid_std * scale,
+            dropout_prob=jax.random.uniform(kc2, (), robot.dtype, dropout[0], dropout[1]))
+        return qs, qg, jnp.swapaxes(p, 0, 1), jnp.swapaxes(v, 0, 1), r, mask, cam
+
+    qs, qg, p, v, r, mask, cam = jax.jit(jax.vmap(one))(jax.random.split(key, n))
+    return Scenario(q_start=qs, q_goal=qg, obstacle_p=p, obstacle_v=v, obstacle_radius=r,
+                    obstacle_mask=mask, camera=cam, truth_dt=truth_dt, name="random")
+
+
+def index(batch: Scenario, i: int) -> Scenario:
+    """Scenario ``i`` of a batch."""
+    return jax.tree_util.tree_map(lambda x: x[i], batch)

@@ -1,0 +1,173 @@
+"""MuJoCo (C, CPU) validation of an executed trajectory: contacts, distances, limits, torques.
+
+Layer 9 of DESIGN.md section 4. Independent of the planner's own checks: the executed motion is
+played densely (default 1 kHz) in the IRB 120's MJCF (:func:`jaxplan.dynamics.mjcf` with
+contacts on), the obstacles are mocap bodies moved along their *true* paths, and MuJoCo itself
+finds robot-obstacle contacts (``mj_fwdPosition``'s collision detection) and minimum distances
+(``mj_geomDistance``). Joint limits are checked on the dense samples; ``mj_inverse`` gives the
+torques, integrated (trapezoid) into the energy for a cross-check of the planner's S2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from jaxplan import dynamics, trajectory
+from jaxplan.robot import Robot, irb120
+from jaxplan.scenarios import Scenario, obstacle_state
+
+
+class Trajectory(NamedTuple):
+    """An executed motion sampled on a time grid: ``t (n,)`` s; ``q, qd, qdd, qddd (n, 6)``."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    qddd: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Report:
+    """What MuJoCo saw.
+
+    Attributes:
+        contacts: number of samples with at least one robot-obstacle contact.
+        contact_pairs: total robot-obstacle contacts summed over samples.
+        min_distance: smallest robot-obstacle signed distance (m) by ``mj_geomDistance``.
+        max_abs_q, max_abs_qd, max_abs_qdd, max_abs_qddd: ``(6,)`` per-joint maxima.
+        q_in_range: every sample inside the joint ranges (Table 1).
+        within_limits: every sample within Table 2's rate limits (and ranges), with ``tol``.
+        energy_J: integral of |tau . qd| dt with tau from ``mj_inverse``.
+        energy_per_joint_J: integral of sum_j |tau_j qd_j| dt.
+        rate_hz: sampling rate of the check. num_samples.
+    """
+
+    contacts: int
+    contact_pairs: int
+    min_distance: float
+    max_abs_q: np.ndarray
+    max_abs_qd: np.ndarray
+    max_abs_qdd: np.ndarray
+    max_abs_qddd: np.ndarray
+    q_in_range: bool
+    within_limits: bool
+    energy_J: float
+    energy_per_joint_J: float
+    rate_hz: float
+    num_samples: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(self).items()}
+
+
+def from_plan(plan: trajectory.Plan, rate_hz: float = 1000.0, t0: float = 0.0) -> Trajectory:
+    """Sample a :class:`jaxplan.trajectory.Plan` densely (its own polynomials, exact derivatives)."""
+    t = np.arange(0.0, float(plan.duration) + 0.5 / rate_hz, 1.0 / rate_hz)
+    q, qd, qdd, qddd = (np.asarray(x, float) for x in trajectory.sample(plan, jnp.asarray(t)))
+    return Trajectory(t + t0, q, qd, qdd, qddd)
+
+
+def from_samples(t, q, qd=None, qdd=None, qddd=None) -> Trajectory:
+    """A trajectory from samples; missing derivatives by finite differences (np.gradient)."""
+    t = np.asarray(t, float)
+    q = np.asarray(q, float)
+    if t.ndim != 1 or q.shape != (t.shape[0], 6):
+        raise ValueError(f"expected t (n,) and q (n, 6), got {t.shape} and {q.shape}")
+    qd = np.gradient(q, t, axis=0) if qd is None else np.asarray(qd, float)
+    qdd = np.gradient(qd, t, axis=0) if qdd is None else np.asarray(qdd, float)
+    qddd = np.gradient(qdd, t, axis=0) if qddd is None else np.asarray(qddd, float)
+    return Trajectory(t, q, qd, qdd, qddd)
+
+
+def _as_trajectory(obj, rate_hz: float) -> Trajectory:
+    if isinstance(obj, Trajectory):
+        return obj
+    if isinstance(obj, trajectory.Plan):
+        return from_plan(obj, rate_hz)
+    if hasattr(obj, "executed"):  # a realtime Trace
+        return Trajectory(*obj.executed(rate_hz))
+    if isinstance(obj, dict) or hasattr(obj, "files"):  # dict or np.load(...) of trajectory.npz
+        keys = ("qd", "qdd", "qddd")
+        return from_samples(obj["t"], obj["q"], *(obj[k] if k in obj else None for k in keys))
+    raise ValueError(
+        "validate() takes a sim.Trajectory, a trajectory.Plan, a realtime Trace or a dict/npz with "
+        f"'t' and 'q'; got {type(obj).__name__}")
+
+
+def validate(trace_or_trajectory, scenario: Scenario, *, robot: Robot | None = None,
+             rate_hz: float = 1000.0, tol: float = 1e-6) -> Report:
+    """Play an executed motion in MuJoCo with the obstacles on their true paths.
+
+    Args:
+        trace_or_trajectory: a :class:`Trajectory`, a :class:`jaxplan.trajectory.Plan` (starting
+            at t = 0), a :class:`jaxplan.realtime.Trace`, or a dict/npz with ``t`` and ``q``.
+        scenario: the (unbatched) scenario whose true obstacle paths are used.
+        robot: the robot (default IRB 120).
+        rate_hz: sampling rate for Plans and Traces (default 1 kHz).
+        tol: relative tolerance on the rate limits (numerical noise).
+
+    Returns:
+        A :class:`Report`.
+    """
+    robot = irb120() if robot is None else robot
+    traj = _as_trajectory(trace_or_trajectory, rate_hz)
+    num_obs = scenario.num_obstacles
+    model = mujoco.MjModel.from_xml_string(dynamics.mjcf(robot, contacts=True, obstacles=num_obs))
+    model_dyn = mujoco.MjModel.from_xml_string(dynamics.mjcf(robot))
+    data, data_dyn = mujoco.MjData(model), mujoco.MjData(model_dyn)
+    robot_geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in robot.capsule_names]
+    obs_geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle_{k}") for k in range(num_obs)]
+    mask = np.asarray(scenario.obstacle_mask)
+    radii = np.asarray(scenario.obstacle_radius, float)
+    for k, g in enumerate(obs_geoms):
+        model.geom_size[g, 0] = radii[k]
+    p_obs = np.asarray(obstacle_state(scenario, jnp.asarray(traj.t))[0], float)  # (n, O, 3)
+    obs_set = set(g for k, g in enumerate(obs_geoms) if mask[k])
+    robot_set = set(robot_geoms)
+
+    n = traj.t.shape[0]
+    contacts = pairs = 0
+    min_dist = np.inf
+    power = np.empty(n)
+    power_joint = np.empty(n)
+    for i in range(n):
+        data.qpos[:] = traj.q[i]
+        for k in range(num_obs):
+            data.mocap_pos[k] = p_obs[i, k] if mask[k] else (0.0, 0.0, -100.0)
+        mujoco.mj_fwdPosition(model, data)
+        hits = 0
+        for c in range(data.ncon):
+            g1, g2 = data.contact[c].geom1, data.contact[c].geom2
+            if (g1 in robot_set and g2 in obs_set) or (g2 in robot_set and g1 in obs_set):
+                hits += 1
+        contacts += hits > 0
+        pairs += hits
+        for k, og in enumerate(obs_geoms):
+            if mask[k]:
+                for rg in robot_geoms:
+                    min_dist = min(min_dist, mujoco.mj_geomDistance(model, data, rg, og, 1.0, None))
+        data_dyn.qpos[:], data_dyn.qvel[:], data_dyn.qacc[:] = traj.q[i], traj.qd[i], traj.qdd[i]
+        mujoco.mj_inverse(model_dyn, data_dyn)
+        tau_qd = data_dyn.qfrc_inverse * traj.qd[i]
+        power[i] = abs(tau_qd.sum())
+        power_joint[i] = np.abs(tau_qd).sum()
+
+    lo, hi = np.asarray(robot.q_min, float), np.asarray(robot.q_max, float)
+    max_abs = [np.abs(x).max(axis=0) for x in (traj.q, traj.qd, traj.qdd, traj.qddd)]
+    q_in_range = bool(((traj.q >= lo - tol) & (traj.q <= hi + tol)).all())
+    rates_ok = all((m <= np.asarray(lim, float) * (1 + tol)).all() for m, lim in
+                   zip(max_abs[1:], (robot.qd_max, robot.qdd_max, robot.qddd_max)))
+    return Report(
+        contacts=int(contacts), contact_pairs=int(pairs), min_distance=float(min_dist),
+        max_abs_q=max_abs[0], max_abs_qd=max_abs[1], max_abs_qdd=max_abs[2], max_abs_qddd=max_abs[3],
+        q_in_range=q_in_range, within_limits=bool(q_in_range and rates_ok),
+        energy_J=float(np.trapezoid(power, traj.t)) if n > 1 else 0.0,
+        energy_per_joint_J=float(np.trapezoid(power_joint, traj.t)) if n > 1 else 0.0,
+        rate_hz=float(rate_hz), num_samples=int(n),
+    )
