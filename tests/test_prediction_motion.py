@@ -114,6 +114,21 @@ def _crossing(model):
     return _CROSS_CACHE[model]
 
 
+def test_white_jerk_follows_the_kalman_model():
+    """Empirical covariance of the state after a non-uniform grid = F P0 F^T + Q (closed form)."""
+    from jaxplan.prediction import process_noise
+
+    prm = motion.WhiteJerkParams(spread=0.0, speed_std=0.0, acc_std=0.0, jerk_std=2.0)
+    ts = jnp.array([0.0, 0.1, 0.15, 0.4])
+    out = jax.jit(jax.vmap(lambda k: motion.white_jerk(k, ts, prm)))(
+        jax.random.split(jax.random.key(7), 4000))
+    x_end = np.concatenate([out.p[:, -1], out.v[:, -1], out.a[:, -1]], 1)
+    ref = np.asarray(process_noise(0.4, 2.0))
+    idx = [0, 3, 6]  # x-axis p, v, a
+    np.testing.assert_allclose(np.cov(x_end[:, idx].T), ref[np.ix_(idx, idx)], rtol=0.1)
+    np.testing.assert_allclose(out.p[:, 0], np.broadcast_to([0.4, 0.0, 0.4], (4000, 3)))
+
+
 def test_unknown_model_raises():
     with pytest.raises(ValueError, match="unknown"):
         motion.sample("teleport", jax.random.key(0), TS)

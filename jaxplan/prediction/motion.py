@@ -38,6 +38,8 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from jaxplan.prediction.kalman import process_noise, transition
+
 __all__ = [
     "Motion",
     "PiecewiseCAParams",
@@ -52,6 +54,8 @@ __all__ = [
     "circular",
     "random_smooth",
     "crossing",
+    "WhiteJerkParams",
+    "white_jerk",
     "MODELS",
     "sample",
 ]
@@ -325,6 +329,53 @@ def random_smooth(key: jax.Array, ts: jax.Array,
     v = -jnp.sum(amp * omega * jnp.sin(arg), 1)
     a = -jnp.sum(amp * omega**2 * jnp.cos(arg), 1)
     return Motion(p, v, a)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class WhiteJerkParams:
+    """The Kalman filter's own model as ground truth (all traced leaves).
+
+    Attributes:
+        centre: (3,) mean start position (m). spread: start position std (m).
+        speed_std: start velocity std (m/s). acc_std: start acceleration std (m/s^2).
+        jerk_std: sqrt of the white-jerk PSD (m s^-2.5), as in ``kalman.process_noise``.
+    """
+
+    centre: jax.Array | tuple = _field(_CENTRE)
+    spread: jax.Array | float = 0.1
+    speed_std: jax.Array | float = 0.2
+    acc_std: jax.Array | float = 0.2
+    jerk_std: jax.Array | float = 1.0
+
+
+def white_jerk(key: jax.Array, ts: jax.Array, params: WhiteJerkParams = WhiteJerkParams()
+               ) -> Motion:
+    """Constant acceleration driven by continuous white jerk: exactly the KF's model (eq. 3, Q).
+
+    Sampled exactly on any increasing grid ``ts`` (t[0] is the start): each interval adds
+    ``N(0, Q(dt))`` to ``F(dt) x``. Not smooth (acceleration is a Brownian motion), so it is not in
+    :data:`MODELS`; it is the calibration case where the KF's intervals must hold.
+    """
+    ts = jnp.asarray(ts)
+    dt = ts.dtype
+    params = _cast(params, ts)
+    k0, k1, k2, kw = jax.random.split(key, 4)
+    x0 = jnp.concatenate([_vec(params.centre, ts) + params.spread * jax.random.normal(k0, (3,), dt),
+                          params.speed_std * jax.random.normal(k1, (3,), dt),
+                          params.acc_std * jax.random.normal(k2, (3,), dt)])
+    steps = jnp.diff(ts, prepend=ts[:1])
+    noise = jax.random.normal(kw, (ts.shape[0], 9), dt)
+
+    def step(x, inp):
+        h, n = inp
+        Q = process_noise(h, params.jerk_std)
+        L = jnp.linalg.cholesky(Q + jnp.eye(9, dtype=dt) * (1e-30 + 1e-12 * jnp.trace(Q)))
+        x = transition(h) @ x + jnp.where(h > 0, L @ n, 0.0)
+        return x, x
+
+    _, xs = lax.scan(step, x0, (steps, noise))
+    return Motion(xs[:, :3], xs[:, 3:6], xs[:, 6:])
 
 
 MODELS: dict[str, tuple[Callable, type]] = {
