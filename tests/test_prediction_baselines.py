@@ -11,33 +11,26 @@ from jaxplan.prediction import arima, lstm
 
 
 # ------------------------------------------------------------------ ARIMA
-def _ar_forecast_numpy(y, p, d, steps):
-    """Independent reference: Burg AR(p) on the d-times differenced series, integrated back."""
-    from statsmodels.regression.linear_model import burg
+def _statsmodels_forecast(y, order, steps):
+    """Reference: statsmodels' full ARIMA results object and its own forecast."""
+    import warnings
 
-    diffs = [np.asarray(y, float)]
-    for _ in range(d):
-        diffs.append(np.diff(diffs[-1]))
-    w = diffs[-1]
-    phi, _ = burg(w, p, demean=False)
-    hist = list(w)
-    for _ in range(steps):
-        hist.append(sum(phi[i] * hist[-1 - i] for i in range(p)))
-    fc = np.array(hist[len(w):])
-    for level in reversed(diffs[:-1]):  # integrate: last value + cumulative sum
-        fc = level[-1] + np.cumsum(fc)
-    return fc
+    from statsmodels.tsa.arima.model import ARIMA
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return np.asarray(ARIMA(y, order=order, trend="n").fit(method="burg").forecast(steps))
 
 
 @pytest.mark.parametrize("order", [(2, 1, 0), (3, 2, 0), (1, 1, 0)])
-def test_arima_forecast_matches_numpy_ar_recursion(order):
+def test_arima_forecast_matches_statsmodels_forecast(order):
     rng = np.random.default_rng(0)
     t = np.arange(60) / 30
     hist = np.stack([0.3 * np.sin(2 * t), 0.1 * t**2, 0.2 + 0.05 * t], -1)
     hist = hist + 0.003 * rng.standard_normal(hist.shape)
     out = arima.fit_forecast(hist, [1, 5, 15], order=order)
     for axis in range(3):
-        ref = _ar_forecast_numpy(hist[:, axis], order[0], order[1], 15)
+        ref = _statsmodels_forecast(hist[:, axis], order, 15)
         np.testing.assert_allclose(out[:, axis], ref[[0, 4, 14]], rtol=1e-8, atol=1e-10)
     again = arima.fit_forecast(hist, [1, 5, 15], order=order)
     np.testing.assert_array_equal(out, again)  # deterministic

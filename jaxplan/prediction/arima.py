@@ -9,8 +9,10 @@ order or the fitting scheme. Ours:
   dropped, and missed frames at its end are forecast over (the horizons are counted from the
   newest frame, seen or not);
 * ARIMA(p, d, 0) estimated with Burg's method (``statsmodels.tsa.arima.model.ARIMA(...).fit(
-  method="burg")``, no trend term): the series is differenced ``d`` times and an AR(p) is fitted
-  to it. We leave out MA terms (q = 0) because their maximum-likelihood fit costs ~10x more
+  method="burg", return_params=True)``, no trend term): the series is differenced ``d`` times and
+  an AR(p) is fitted to it; the forecast is the exact AR recursion integrated back
+  (:func:`_ar_forecast`, equal to statsmodels' own ``forecast``, see the tests) because
+  statsmodels' full results object costs a Kalman smoother pass per fit. We leave out MA terms (q = 0) because their maximum-likelihood fit costs ~10x more
   (tens of ms per fit here) and a rolling refit needs thousands of fits per trajectory set.
   No trend term either: a drift (``trend="t"``) is estimated by GLS, ~30x slower again; so
   d = 1 forecasts shrink the current velocity towards zero, d = 2 extrapolates it;
@@ -41,6 +43,29 @@ def _arima():
         raise ImportError("the ARIMA baseline needs statsmodels: pip install 'jaxplan[arima]'"
                           ) from err
     return ARIMA
+
+
+_AR_METHODS = ("burg", "yule_walker")
+
+
+def _ar_forecast(y: np.ndarray, coef: np.ndarray, d: int, steps: int) -> np.ndarray:
+    """Forecast of ARIMA(p, d, 0) without trend from its AR coefficients (exact recursion).
+
+    Differences ``y`` d times, runs ``w_t = sum_i coef_i w_{t-i}`` forward, integrates back.
+    Equals statsmodels' ``ARIMAResults.forecast`` (tested), without the Kalman smoother pass
+    that statsmodels runs after every fit (~15x the cost of the Burg fit itself).
+    """
+    levels = [np.asarray(y, float)]
+    for _ in range(d):
+        levels.append(np.diff(levels[-1]))
+    w = list(levels[-1])
+    p = len(coef)
+    for _ in range(steps):
+        w.append(float(np.dot(coef, w[-1:-p - 1:-1])) if p else 0.0)
+    fc = np.asarray(w[len(levels[-1]):])
+    for level in reversed(levels[:-1]):
+        fc = level[-1] + np.cumsum(fc)
+    return fc
 
 
 def fill_gaps(y: np.ndarray) -> np.ndarray | None:
@@ -81,11 +106,16 @@ def fit_forecast(history: np.ndarray, horizons: Iterable[int], order=(2, 1, 0),
             continue
         lag = len(col) - 1 - ok[-1]  # trailing missed frames: forecast further instead
         y = fill_gaps(col[ok[0]:ok[-1] + 1])
+        steps = int(horizons.max() + lag)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                res = ARIMA(y, order=(p, d, q), trend="n").fit(method=method)
-                fc = np.asarray(res.forecast(int(horizons.max() + lag)))
+                model = ARIMA(y, order=(p, d, q), trend="n")
+                if q == 0 and method in _AR_METHODS:
+                    coef = np.asarray(model.fit(method=method, return_params=True))[:p]
+                    fc = _ar_forecast(y, coef, d, steps)
+                else:
+                    fc = np.asarray(model.fit(method=method).forecast(steps))
         except (ValueError, np.linalg.LinAlgError):
             continue
         out[:, axis] = fc[horizons - 1 + lag]
