@@ -15,8 +15,14 @@ import sys
 
 # name -> module implementing it. Keep in the order `jaxplan --help` should list them.
 COMMANDS: dict[str, str] = {
+    "demo": "experiments.demo",
     "check": "experiments.check",
     "bench-core": "experiments.bench_core",
+    "abc-study": "experiments.abc_study",
+    "uf-comparison": "experiments.uf_comparison",
+    "bench-moo": "experiments.bench_moo",
+    "prediction": "experiments.prediction",
+    "bench-prediction": "experiments.bench_prediction",
 }
 
 
