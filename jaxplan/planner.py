@@ -352,6 +352,10 @@ def evaluate(problem: ReplanProblem, x) -> tuple[Array, Array]:
     return ev.F, ev.violation
 
 
+evaluate_batch = jax.jit(jax.vmap(evaluate, in_axes=(None, 0)))
+evaluate_batch.__doc__ = """``jit(vmap(evaluate))`` over particles: ``(problem, X (N, D)) -> (F (N, 3), V (N,))``."""
+
+
 # --- host side: building problems ---------------------------------------------------------------
 
 def _vec(name, v, dtype, shape=(NUM_JOINTS,)):
@@ -429,6 +433,17 @@ def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, forecast: Forecas
         num_segments=K, num_samples=int(num_samples), num_nodes=int(num_nodes),
         num_fine=int(num_fine), per_joint=bool(per_joint),
     )
+
+
+def replace_params(problem: ReplanProblem, **changes) -> ReplanProblem:
+    """A copy with some :class:`ReplanParams` changed, cast to the problem's dtype.
+
+    Passing the new values through here keeps their dtype and weak-type flag equal to the old
+    ones, so a jitted evaluation does not compile again (a bare Python float would).
+    """
+    dtype = problem.q0.dtype
+    cast = {k: jnp.asarray(v, dtype) for k, v in changes.items()}
+    return dataclasses.replace(problem, params=dataclasses.replace(problem.params, **cast))
 
 
 def problem_axes(problem: ReplanProblem, axis: int = 0):
@@ -533,25 +548,13 @@ def reference_plan(problem: ReplanProblem, *, safety=(1.5, 2.0, 3.0),
     Returns:
         ``(x (D,), info)`` with ``info = {"feasible", "lift", "safety", "violation", "F"}``.
     """
-    K = problem.num_segments
-    q0, qg = np.asarray(problem.q0, np.float64), np.asarray(problem.qg, np.float64)
-    d = np.array([0.0, -0.5, -1.0, 0.0, 0.0, 0.0])
-    d /= np.linalg.norm(d)
-    frac = np.arange(1, K)[:, None] / K
-    line = q0 + frac * (qg - q0)  # (K-1, 6)
-    lo, hi = np.asarray(problem.lower, np.float64), np.asarray(problem.upper, np.float64)
-    robot = problem.robot
     xs, meta = [], []
     for f in safety:
         for lift in lifts:
-            vias = line + lift * d
-            knots = np.concatenate([q0[None], vias, qg[None]])
-            t_rr = np.asarray(tr.rest_to_rest_time(robot, np.diff(knots, axis=0)))
-            T = np.clip(f * np.maximum(t_rr, lo[-1]), lo[-K:], hi[-K:])
-            xs.append(np.clip(np.concatenate([vias.reshape(-1), T]), lo, hi))
-            meta.append((f, float(lift)))
+            xs.append(_lifted_x(problem, float(lift), float(f)))
+            meta.append((float(f), float(lift)))
     X = jnp.asarray(np.stack(xs), problem.q0.dtype)
-    F, V = jax.jit(jax.vmap(evaluate, in_axes=(None, 0)))(problem, X)
+    F, V = evaluate_batch(problem, X)
     F, V = np.asarray(F), np.asarray(V)
     feasible = np.flatnonzero(V <= 0.0)
     i = int(feasible[0]) if feasible.size else int(np.argmin(V))
@@ -560,12 +563,25 @@ def reference_plan(problem: ReplanProblem, *, safety=(1.5, 2.0, 3.0),
     return np.asarray(X[i]), info
 
 
+def _lifted_x(problem: ReplanProblem, lift: float, safety: float) -> np.ndarray:
+    """Decision vector of :func:`reference_plan`'s candidate (lift rad, safety factor)."""
+    K = problem.num_segments
+    q0, qg = np.asarray(problem.q0, np.float64), np.asarray(problem.qg, np.float64)
+    lo, hi = np.asarray(problem.lower, np.float64), np.asarray(problem.upper, np.float64)
+    d = np.array([0.0, -0.5, -1.0, 0.0, 0.0, 0.0])
+    d /= np.linalg.norm(d)
+    frac = np.arange(1, K)[:, None] / K
+    vias = q0 + frac * (qg - q0) + lift * d  # (K-1, 6)
+    knots = np.concatenate([q0[None], vias, qg[None]])
+    t_rr = np.asarray(tr.rest_to_rest_time(problem.robot, np.diff(knots, axis=0)))
+    T = safety * np.maximum(t_rr, lo[-1])
+    return np.clip(np.concatenate([vias.reshape(-1), T]), lo, hi)
+
+
 def straight_line_x(problem: ReplanProblem, safety: float = 1.5) -> np.ndarray:
     """The decision vector of the straight joint-space plan (vias on the line q0 -> qg).
 
     Durations: ``safety`` times the limit-derived rest-to-rest time of each segment (as in
     :func:`reference_plan`), clipped into the box.
     """
-    x, _ = reference_plan(problem, safety=(safety,), lifts=(0.0,))
-    return x
-
+    return _lifted_x(problem, 0.0, safety)
