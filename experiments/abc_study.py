@@ -1,0 +1,250 @@
+"""R2SMMOPSO inertia coefficients (a, b, c) of eq. (17) on UF1-UF10: HV, 20 seeds, one vmapped batch.
+
+The paper (section 3.2.3) ran four (a, b, c) groups 20 times each on the UF functions and found
+(0.25, 0.65, 2) best on the most functions; it names only that group. We run that group, three
+others of our choosing, and a grid over (a, b, c); every config x function x seed is one run of
+`jaxplan.moo.r2smmopso` with the same evaluation budget. Configs are vmapped (a, b, c are traced
+params: one compile per objective count), in chunks of --chunk configs; each chunk's JSON under
+results/abc_study/ is reused if present (resume). HV uses PlatEMO's normalisation (reference point
+1.1 x the true front's nadir); the table gives mean +- std over seeds, and how many functions
+each group wins (highest mean HV).
+
+Default budget: 5,000 evaluations per run with 50 particles / archive 50 (float32) and a
+2 x 2 x 2 grid, chosen so the study finishes in about 20 minutes on 2 heavily shared CPU cores;
+--full uses the CEC 2009 protocol (300,000 evaluations, 100 particles, archive 100).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+GROUPS = {  # the paper's winner, and three groups of our choosing (the paper does not list them)
+    "G1 (0.25, 0.65, 2) paper": (0.25, 0.65, 2.0),
+    "G2 (0.25, 0.65, 1)": (0.25, 0.65, 1.0),
+    "G3 (0.40, 0.50, 1)": (0.40, 0.50, 1.0),
+    "G4 (0.20, 0.50, 2)": (0.20, 0.50, 2.0),
+}
+GRID_A = (0.15, 0.35)  # default grid (2 x 2 x 2 around the paper's group); --grid-a/b/c to change
+GRID_B = (0.55, 0.75)
+GRID_C = (1.0, 2.0)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("results"), help="results folder")
+    parser.add_argument("--seeds", type=int, default=20, help="independent runs per config")
+    parser.add_argument("--evaluations", type=int, default=5_000, help="budget per run")
+    parser.add_argument("--num-particles", type=int, default=50)
+    parser.add_argument("--archive-size", type=int, default=50)
+    parser.add_argument("--chunk", type=int, default=4, help="configs per vmapped call")
+    parser.add_argument("--full", action="store_true",
+                        help="CEC 2009 protocol: 300,000 evaluations, 100 particles, archive 100")
+    parser.add_argument("--no-grid", action="store_true", help="only the four groups")
+    parser.add_argument("--grid-a", type=float, nargs="+", default=list(GRID_A))
+    parser.add_argument("--grid-b", type=float, nargs="+", default=list(GRID_B))
+    parser.add_argument("--grid-c", type=float, nargs="+", default=list(GRID_C))
+
+
+def _configs(args) -> list[tuple[float, float, float]]:
+    cfgs = list(GROUPS.values())
+    if not args.no_grid:
+        cfgs += list(itertools.product(args.grid_a, args.grid_b, args.grid_c))
+    out = []
+    for c in cfgs:
+        if c not in out:
+            out.append(c)
+    return out
+
+
+def run(args) -> int:
+    import jaxplan  # noqa: F401  (XLA flags before jax)
+    import jax.numpy as jnp
+
+    from jaxplan import provenance
+    from jaxplan.moo import r2smmopso, study
+
+    if args.full:
+        args.evaluations, args.num_particles, args.archive_size = 300_000, 100, 100
+    if args.seeds < 1 or args.chunk < 1:
+        raise ValueError("--seeds and --chunk must be >= 1")
+    P, A = args.num_particles, args.archive_size
+    iters = study.iterations_for_budget("r2smmopso", args.evaluations, P, A)
+    global GRID_A, GRID_B, GRID_C
+    GRID_A, GRID_B, GRID_C = tuple(args.grid_a), tuple(args.grid_b), tuple(args.grid_c)
+    cfgs = _configs(args)
+    config = {"evaluations": args.evaluations, "num_particles": P, "archive_size": A,
+              "num_iterations": iters, "seeds": args.seeds, "dtype": "float32",
+              "configs": cfgs, "groups": GROUPS, "chunk": args.chunk}
+    folder = args.out / "abc_study"
+    seeds = list(range(args.seeds))
+    tag = f"e{args.evaluations}_p{P}_a{A}_s{args.seeds}_g{len(cfgs)}"
+    cache: dict = {}
+    t_start = time.perf_counter()
+    results: dict[tuple, dict] = {}
+    chunks = [cfgs[i:i + args.chunk] for i in range(0, len(cfgs), args.chunk)]
+    for ci, chunk in enumerate(chunks):
+        path = folder / f"chunk_{tag}_{ci:02d}.json"
+        done = provenance.read_json(path)
+        if done is None or [tuple(c) for c in done["configs"]] != [tuple(c) for c in chunk]:
+            padded = chunk + [chunk[-1]] * (args.chunk - len(chunk))  # same shape: no re-compile
+            abc = np.asarray(padded, np.float32)
+            params = r2smmopso.Params(a=jnp.asarray(abc[:, 0]), b=jnp.asarray(abc[:, 1]),
+                                      c=jnp.asarray(abc[:, 2]))
+            axes = r2smmopso.Params(**{**{f: None for f in ("c_low", "c_high", "p_pbest",
+                                                             "mutation_rate", "pbi_theta", "eta_c",
+                                                             "p_c", "eta_m", "p_m")},
+                                       "a": 0, "b": 0, "c": 0})
+            out, timing = study.run_uf(r2smmopso, params, seeds, num_particles=P, archive_size=A,
+                                       num_iterations=iters, param_axes=axes, runner_cache=cache)
+            done = {"configs": chunk, "timing": timing,
+                    "runs": {str(k): {key: v[: len(chunk)].tolist() for key, v in d.items()}
+                             for k, d in out.items()},
+                    "meta": provenance.metadata(config, seed=0, extra_packages=("moocore",))}
+            provenance.write_json(path, done)
+            t = timing["m2"]["compile_s"] + timing["m3"]["compile_s"]
+            r = timing["m2"]["run_s"] + timing["m3"]["run_s"]
+            print(f"abc-study: chunk {ci + 1}/{len(chunks)} compile {t:.0f}s run {r:.0f}s "
+                  f"({time.perf_counter() - t_start:.0f}s so far)", file=sys.stderr, flush=True)
+        else:
+            print(f"abc-study: chunk {ci + 1}/{len(chunks)} reused {path}", file=sys.stderr)
+        for j, cfg in enumerate(done["configs"]):
+            results[tuple(cfg)] = {int(k): {key: np.asarray(v[j]) for key, v in d.items()}
+                                   for k, d in done["runs"].items()}
+    _report(args, config, results, folder, tag, chunks)
+    return 0
+
+
+def _report(args, config, results, folder, tag, chunks) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from jaxplan import provenance
+
+    ks = list(range(1, 11))
+    # wall time and evaluation rate over the chunks actually computed (from their JSON)
+    wall, comp, evals = 0.0, 0.0, 0
+    for ci in range(len(chunks)):
+        d = provenance.read_json(folder / f"chunk_{tag}_{ci:02d}.json")
+        for t in d["timing"].values():
+            wall += t["run_s"]
+            comp += t["compile_s"]
+            evals += t["evaluations"] * len(d["configs"]) // args.chunk
+    summary = {"groups": {}, "grid": {}, "wins": {}, "run_s": wall, "compile_s": comp,
+               "evaluations": evals, "evaluations_per_s": evals / wall if wall else None}
+    means = {}
+    for name, cfg in GROUPS.items():
+        r = results[cfg]
+        summary["groups"][name] = {str(k): {"hv_mean": float(r[k]["hv"].mean()),
+                                            "hv_std": float(r[k]["hv"].std(ddof=1)) if len(r[k]["hv"]) > 1 else 0.0,
+                                            "igd_mean": float(r[k]["igd"].mean())} for k in ks}
+        means[name] = np.array([r[k]["hv"].mean() for k in ks])
+    names = list(GROUPS)
+    M = np.stack([means[n] for n in names])
+    top = M >= M.max(0, keepdims=True) - 1e-12  # ties: a win for every tied group
+    wins = {n: int(top[i].sum()) for i, n in enumerate(names)}
+    summary["wins"] = wins
+    gm = {c: np.array([results[c][k]["hv"].mean() for k in ks]) for c in results}
+    best = np.max(np.stack(list(gm.values())), axis=0)
+    safe = np.where(best > 0, best, 1.0)
+    rel = {c: float(np.mean(np.where(best > 0, v / safe, 1.0))) for c, v in gm.items()}
+    for c, v in gm.items():
+        summary["grid"][str(list(c))] = {"hv_mean_per_uf": v.tolist(), "mean_relative_hv": rel[c]}
+    best_cfg = max(rel, key=rel.get)
+    grid_best_per_uf = {str(k): list(max(gm, key=lambda c: gm[c][i])) for i, k in enumerate(ks)}
+    summary["grid_best_overall"] = list(best_cfg)
+    summary["grid_best_per_uf"] = grid_best_per_uf
+    provenance.write_json(folder / f"summary_{tag}.json",
+                          {"summary": summary, "meta": provenance.metadata(config, seed=0, extra_packages=("moocore",))})
+
+    if not args.no_grid:
+        # heatmap: mean over UF1-UF10 of HV relative to the best config on that function
+        fig, axs = plt.subplots(1, len(GRID_C), figsize=(4.2 * len(GRID_C), 3.6))
+        for ax, c in zip(np.atleast_1d(axs), GRID_C):
+            H = np.array([[rel.get((a, b, c), np.nan) for a in GRID_A] for b in GRID_B])
+            im = ax.imshow(H, origin="lower", cmap="viridis", vmin=np.nanmin(list(rel.values())), vmax=1)
+            ax.set_xticks(range(len(GRID_A)), [f"{a:g}" for a in GRID_A])
+            ax.set_yticks(range(len(GRID_B)), [f"{b:g}" for b in GRID_B])
+            ax.set_xlabel("a")
+            ax.set_ylabel("b")
+            ax.set_title(f"c = {c:g}")
+            for i in range(len(GRID_B)):
+                for j in range(len(GRID_A)):
+                    ax.text(j, i, f"{H[i, j]:.3f}", ha="center", va="center", color="w", fontsize=8)
+        fig.colorbar(im, ax=axs, label="mean HV / best HV per UF")
+        fig.suptitle(f"R2SMMOPSO eq. (17) grid, {config['evaluations']} evals, {config['seeds']} seeds")
+        provenance.savefig(fig, folder / f"heatmap_{tag}.png")
+        plt.close(fig)
+
+    cmd = ("jaxplan abc-study" + (" --full" if args.full else
+           f" --evaluations {args.evaluations} --num-particles {args.num_particles} "
+           f"--archive-size {args.archive_size}") + f" --seeds {args.seeds}"
+           + ("" if args.no_grid else " --grid-a " + " ".join(f"{a:g}" for a in GRID_A)
+              + " --grid-b " + " ".join(f"{b:g}" for b in GRID_B)
+              + " --grid-c " + " ".join(f"{c:g}" for c in GRID_C)))
+    lines = [
+        "# R2SMMOPSO coefficient study: (a, b, c) of eq. (17) on UF1-UF10",
+        "",
+        f"Produced by `{cmd}` (`experiments/abc_study.py`); raw numbers and provenance in "
+        f"`results/abc_study/` (`summary_{tag}.json`, one JSON per chunk).",
+        "",
+        f"**Budget used**: {config['evaluations']:,} evaluations per run "
+        f"({config['num_particles']} particles, archive {config['archive_size']}, "
+        f"{config['num_iterations']} iterations), {config['seeds']} seeds, float32, n = 30 variables. "
+        "This is NOT the CEC 2009 protocol's 300,000 evaluations (run with `--full` for that); "
+        "HV values are therefore lower than the paper's and the ranking may differ at the full budget.",
+        "",
+        "HV: PlatEMO normalisation (objectives divided by 1.1 x (true front nadir - min(0, ideal)), "
+        "reference point 1), exact via `moocore.hypervolume`; mean +- std over seeds, higher is better. "
+        "The paper names only the winning group (0.25, 0.65, 2); G2-G4 are our choice.",
+        "",
+        "| UF | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
+    for i, k in enumerate(ks):
+        cells = []
+        for j, n in enumerate(names):
+            g = summary["groups"][n][str(k)]
+            s = f"{g['hv_mean']:.4f} +- {g['hv_std']:.4f}"
+            cells.append(f"**{s}**" if top[j, i] else s)
+        lines.append(f"| UF{k} | " + " | ".join(cells) + " |")
+    lines += ["", "Functions won (highest mean HV; a tie counts for every tied group): " + ", ".join(f"{n}: {w}" for n, w in wins.items()), ""]
+    g1 = wins[names[0]]
+    lines.append(
+        f"The paper's group (0.25, 0.65, 2) wins {g1} of 10 functions here"
+        + (" - the most, as the paper reports." if g1 == max(wins.values()) else
+           " - NOT the most; at this budget another group wins more functions than the paper's."))
+    grid_lines = ["", f"## Grid over (a, b, c): {len(GRID_A)} x {len(GRID_B)} x {len(GRID_C)}", "",
+              f"![heatmap](abc_study/heatmap_{tag}.png)", "",
+              "Cell value: mean over UF1-UF10 of (mean HV of the config / best mean HV of any config "
+              "on that function); 1 = best on every function.", "",
+              "| a \\ b, c | " + " | ".join(f"b={b:g}, c={c:g}" for c in GRID_C for b in GRID_B) + " |",
+              "|---|" + "---|" * (len(GRID_B) * len(GRID_C))]
+    for a in GRID_A:
+        grid_lines.append(f"| a={a:g} | " + " | ".join(f"{rel.get((a, b, c), float('nan')):.4f}" for c in GRID_C for b in GRID_B) + " |")
+    grid_lines += ["", f"Best config overall (groups and grid): (a, b, c) = {tuple(best_cfg)} "
+                   f"(mean relative HV {rel[best_cfg]:.4f}); the paper's (0.25, 0.65, 2): "
+                   f"{rel.get((0.25, 0.65, 2.0), float('nan')):.4f}.", "",
+                   "Best config per function: " + ", ".join(f"UF{k}: {tuple(v)}" for k, v in grid_best_per_uf.items())]
+    if not args.no_grid:
+        lines += grid_lines
+    lines += ["", "## Time",
+              "", f"Total run time {wall:.0f} s plus compile {comp:.0f} s for {evals:,} evaluations "
+              f"({evals / wall:,.0f} evaluations/s) on a shared 2-core CPU machine with other jobs "
+              "running (not a benchmark; see `experiments/bench_moo.py`).", ""]
+    provenance.write_text(args.out / "abc_study.md", "\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    import sys as _sys
+
+    from jaxplan.cli import main
+
+    _sys.exit(main(["abc-study", *_sys.argv[1:]]))

@@ -1,0 +1,90 @@
+"""Benchmark: one 20-seed UF1 batch of R2SMMOPSO (and our NSGA-II) versus pymoo NSGA-II, same budget.
+
+Ours: one jitted call vmapped over the seeds (compile timed apart, then the best of --repeats
+runs). pymoo: the same number of NSGA-II runs one after another, same budget and population,
+objective = the same UF1 (jitted JAX, float64). Prints and writes results/bench/moo.json with
+wall times, evaluations/s and the ratio pymoo time / our time, all from this one run. Timings on
+a shared machine are inflated; regenerate on a quiet one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import time
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("results/bench/moo.json"))
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--evaluations", type=int, default=10_000)
+    parser.add_argument("--num-particles", type=int, default=50)
+    parser.add_argument("--archive-size", type=int, default=50)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--float64", action="store_true", help="run ours in float64")
+
+
+def run(args) -> int:
+    import jaxplan  # noqa: F401
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from experiments.uf_comparison import pymoo_nsga2_runs
+    from jaxplan import moo, provenance
+    from jaxplan.moo import study
+
+    if args.seeds < 1 or args.repeats < 1:
+        raise ValueError("--seeds and --repeats must be >= 1")
+    if args.float64:
+        jax.config.update("jax_enable_x64", True)
+    dt = jnp.float64 if args.float64 else jnp.float32
+    P, A = args.num_particles, args.archive_size
+    prob = moo.uf(1, dtype=dt)
+    keys = jax.random.split(jax.random.key(0), args.seeds)
+    out = {"config": vars(args) | {"out": str(args.out)}, "ours": {}}
+    for name in ("r2smmopso", "nsga2"):
+        mod = getattr(moo, name)
+        iters = study.iterations_for_budget(name, args.evaluations, P, A)
+        f = jax.jit(jax.vmap(functools.partial(mod.run, num_particles=P, archive_size=A,
+                                               num_iterations=iters), in_axes=(0, None, None)))
+        t0 = time.perf_counter()
+        c = f.lower(keys, prob, mod.Params()).compile()
+        compile_s = time.perf_counter() - t0
+        best = np.inf
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            st, _ = c(keys, prob, mod.Params())
+            jax.block_until_ready(st)
+            best = min(best, time.perf_counter() - t0)
+        evals = int(np.asarray(st.evaluations).sum())
+        hv = [study.platemo_hv(np.asarray(st.archive.f[i])[np.asarray(st.archive.valid[i])], 1)
+              for i in range(args.seeds)]
+        out["ours"][name] = {"compile_s": compile_s, "run_s": best, "evaluations": evals,
+                             "evaluations_per_s": evals / best, "num_iterations": iters,
+                             "hv_mean": float(np.mean(hv))}
+    hv, _, ev, wall = pymoo_nsga2_runs(1, range(args.seeds), args.evaluations, P)
+    out["pymoo_nsga2"] = {"run_s": wall, "evaluations": int(sum(ev)),
+                          "evaluations_per_s": sum(ev) / wall, "hv_mean": float(np.mean(hv))}
+    for name, r in out["ours"].items():
+        r["speedup_vs_pymoo"] = wall / r["run_s"]
+    out["meta"] = provenance.metadata(out["config"], seed=0, extra_packages=("pymoo", "moocore"))
+    provenance.write_json(args.out, out)
+    print(f"UF1, {args.seeds} seeds, {args.evaluations} evaluations each ({np.dtype(dt).name}):")
+    for name, r in out["ours"].items():
+        print(f"  {name:10s} compile {r['compile_s']:6.1f} s  run {r['run_s']:7.2f} s  "
+              f"{r['evaluations_per_s']:10,.0f} evals/s  HV {r['hv_mean']:.4f}  "
+              f"pymoo time / ours = {r['speedup_vs_pymoo']:.1f}")
+    p = out["pymoo_nsga2"]
+    print(f"  pymoo NSGA-II               run {p['run_s']:7.2f} s  {p['evaluations_per_s']:10,.0f} "
+          f"evals/s  HV {p['hv_mean']:.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    from jaxplan.cli import main
+
+    sys.exit(main(["bench-moo", *sys.argv[1:]]))

@@ -1,0 +1,214 @@
+"""R2SMMOPSO vs MMOPSO, MOPSO, our NSGA-II and pymoo's NSGA-II on UF1-UF10: HV, IGD, wall time.
+
+Every algorithm gets the same evaluation budget per run (default 5,000, chosen for 2 heavily
+shared CPU cores), the same final-set size
+(50 particles / population, archive 50) and the same 20 seeds. Our four run as one jitted,
+vmapped batch per objective count (functions x seeds; float32); pymoo's NSGA-II (pop 50, its
+default SBX eta 15 / p 0.9 and PM eta 20, duplicate elimination on) runs the 200 runs one after
+another on the host, its objective being the same UF functions (jitted JAX, float64, checked
+against pygmo). HV uses PlatEMO's normalisation (reference 1.1 x the true front's nadir), IGD is
+against 10,000 true-front points. Per-algorithm JSON under results/uf_comparison/ is reused if
+present (resume); --full runs the CEC 2009 budget (300,000 evaluations, 100 / 100).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+OURS = ("r2smmopso", "mmopso", "mopso", "nsga2")
+ALGS = OURS + ("pymoo_nsga2",)
+LABEL = {"r2smmopso": "R2SMMOPSO", "mmopso": "MMOPSO", "mopso": "MOPSO", "nsga2": "NSGA-II (ours)",
+         "pymoo_nsga2": "NSGA-II (pymoo)"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("results"), help="results folder")
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--evaluations", type=int, default=5_000, help="budget per run")
+    parser.add_argument("--num-particles", type=int, default=50, help="swarm / population size")
+    parser.add_argument("--archive-size", type=int, default=50)
+    parser.add_argument("--algorithms", nargs="+", default=list(ALGS), choices=ALGS)
+    parser.add_argument("--full", action="store_true",
+                        help="CEC 2009 protocol: 300,000 evaluations, 100 particles, archive 100")
+
+
+def pymoo_nsga2_runs(k: int, seeds, evaluations: int, pop: int):
+    """pymoo NSGA-II on UFk for each seed -> (hv, igd, evaluations, wall seconds)."""
+    import jax
+    import jax.numpy as jnp
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.core.problem import Problem as PymooProblem
+    from pymoo.optimize import minimize
+
+    from jaxplan.moo import study, uf
+
+    p = uf(k)
+    f = jax.jit(jax.vmap(p.fn))
+    lo, hi = np.asarray(p.lower), np.asarray(p.upper)
+
+    class UF(PymooProblem):
+        def __init__(self):
+            super().__init__(n_var=len(lo), n_obj=p.num_objectives, xl=lo, xu=hi)
+
+        def _evaluate(self, x, out, *args, **kwargs):
+            out["F"] = np.asarray(f(jnp.asarray(x, jnp.float64)))
+
+    f(jnp.asarray(np.tile(lo, (pop, 1))))  # compile the objective outside the timing
+    hv, ig, ev = [], [], []
+    t0 = time.perf_counter()
+    for s in seeds:
+        res = minimize(UF(), NSGA2(pop_size=pop), ("n_eval", evaluations), seed=int(s), verbose=False)
+        F = np.atleast_2d(res.F)
+        hv.append(study.platemo_hv(F, k))
+        ig.append(study.igd_host(F, k))
+        ev.append(int(res.algorithm.evaluator.n_eval))
+    return hv, ig, ev, time.perf_counter() - t0
+
+
+def run(args) -> int:
+    import jaxplan  # noqa: F401  (XLA flags before jax)
+    import jax
+
+    from jaxplan import moo, provenance
+    from jaxplan.moo import study
+
+    if args.full:
+        args.evaluations, args.num_particles, args.archive_size = 300_000, 100, 100
+    if args.seeds < 1:
+        raise ValueError("--seeds must be >= 1")
+    P, A = args.num_particles, args.archive_size
+    seeds = list(range(args.seeds))
+    tag = f"e{args.evaluations}_p{P}_a{A}_s{args.seeds}"
+    folder = args.out / "uf_comparison"
+    config = {"evaluations": args.evaluations, "num_particles": P, "archive_size": A,
+              "seeds": args.seeds, "dtype_ours": "float32", "dtype_pymoo": "float64"}
+    data = {}
+    for alg in args.algorithms:
+        path = folder / f"{alg}_{tag}.json"
+        done = provenance.read_json(path)
+        if done is None and alg in OURS:
+            mod = getattr(moo, alg)
+            iters = study.iterations_for_budget(alg, args.evaluations, P, A)
+            t0 = time.perf_counter()
+            out, timing = study.run_uf(mod, mod.Params(), seeds, num_particles=P, archive_size=A,
+                                       num_iterations=iters)
+            done = {"algorithm": alg, "num_iterations": iters, "timing": timing,
+                    "wall_s": time.perf_counter() - t0,
+                    "runs": {str(k): {key: np.asarray(v).tolist() for key, v in d.items()}
+                             for k, d in out.items()},
+                    "meta": provenance.metadata({**config, "num_iterations": iters}, seed=0,
+                                                extra_packages=("moocore",))}
+            provenance.write_json(path, done)
+        elif alg == "pymoo_nsga2":
+            done = done or {"algorithm": alg, "runs": {}, "timing": {}}
+            for k in range(1, 11):
+                if str(k) in done["runs"]:
+                    continue
+                hv, ig, ev, wall = pymoo_nsga2_runs(k, seeds, args.evaluations, P)
+                done["runs"][str(k)] = {"hv": hv, "igd": ig, "evaluations": ev}
+                done["timing"][str(k)] = {"run_s": wall}
+                done["meta"] = provenance.metadata(config, seed=0, extra_packages=("moocore", "pymoo"))
+                provenance.write_json(path, done)
+                print(f"uf-comparison: pymoo UF{k} {wall:.0f}s", file=sys.stderr, flush=True)
+        if alg in OURS:
+            t = done["timing"]
+            print(f"uf-comparison: {alg} compile {sum(v['compile_s'] for v in t.values()):.0f}s "
+                  f"run {sum(v['run_s'] for v in t.values()):.0f}s", file=sys.stderr, flush=True)
+        data[alg] = done
+    del jax
+    _report(args, config, data, tag)
+    return 0
+
+
+def _report(args, config, data, tag) -> None:
+    from scipy.stats import ranksums
+
+    from jaxplan import provenance
+
+    algs = [a for a in ALGS if a in data]
+    ks = range(1, 11)
+    stats = {a: {k: {m: np.asarray(data[a]["runs"][str(k)][m], float) for m in ("hv", "igd", "evaluations")}
+                 for k in ks} for a in algs}
+    cmd = "jaxplan uf-comparison" + (" --full" if args.full else
+                                     f" --evaluations {args.evaluations} --num-particles "
+                                     f"{args.num_particles} --archive-size {args.archive_size}") + f" --seeds {args.seeds}"
+    lines = [
+        "# UF1-UF10: R2SMMOPSO versus MMOPSO, MOPSO, NSGA-II (ours) and NSGA-II (pymoo)", "",
+        f"Produced by `{cmd}` (`experiments/uf_comparison.py`); raw per-seed numbers and provenance "
+        f"in `results/uf_comparison/*_{tag}.json`.", "",
+        f"**Budget used**: at most {config['evaluations']:,} evaluations per run, "
+        f"{config['num_particles']} particles / population, archive {config['archive_size']}, "
+        f"{config['seeds']} seeds, n = 30. Not the CEC 2009 protocol's 300,000 (use `--full`). "
+        "Our algorithms run in float32 as one vmapped batch; pymoo in float64, one run after another. "
+        "The MMOPSO family evaluates particles + valid archive members per iteration, so its runs "
+        "may stop a little under the budget (used evaluations in the JSON).", "",
+        "HV (higher is better) with PlatEMO's normalisation (reference 1.1 x true front nadir), exact "
+        "via `moocore`; mean +- std over seeds. Best mean in bold. The last column compares "
+        "R2SMMOPSO with pymoo's NSGA-II by a Wilcoxon rank-sum test at 5 %: + better, - worse, = no "
+        "significant difference.", "",
+        "| UF | " + " | ".join(LABEL[a] for a in algs) + " | R2S vs pymoo |",
+        "|---|" + "---|" * (len(algs) + 1)]
+    worse, better = [], []
+    for k in ks:
+        means = [stats[a][k]["hv"].mean() for a in algs]
+        cells = []
+        for a, mu in zip(algs, means):
+            c = f"{mu:.4f} +- {stats[a][k]['hv'].std(ddof=1):.4f}"
+            cells.append(f"**{c}**" if mu >= max(means) - 1e-12 else c)
+        sign = ""
+        if "r2smmopso" in stats and "pymoo_nsga2" in stats:
+            x, y = stats["r2smmopso"][k]["hv"], stats["pymoo_nsga2"][k]["hv"]
+            p = ranksums(x, y).pvalue
+            sign = "=" if p >= 0.05 else ("+" if x.mean() > y.mean() else "-")
+            if x.mean() != y.mean():
+                (worse if x.mean() < y.mean() else better).append((k, x.mean(), y.mean(), sign))
+        lines.append(f"| UF{k} | " + " | ".join(cells) + f" | {sign} |")
+    lines += ["", "IGD (lower is better), mean +- std:", "",
+              "| UF | " + " | ".join(LABEL[a] for a in algs) + " |", "|---|" + "---|" * len(algs)]
+    for k in ks:
+        means = [stats[a][k]["igd"].mean() for a in algs]
+        cells = [(f"**{mu:.4f} +- {stats[a][k]['igd'].std(ddof=1):.4f}**" if mu <= min(means) + 1e-12
+                  else f"{mu:.4f} +- {stats[a][k]['igd'].std(ddof=1):.4f}") for a, mu in zip(algs, means)]
+        lines.append(f"| UF{k} | " + " | ".join(cells) + " |")
+    if worse or better:
+        lines += ["", "## R2SMMOPSO versus pymoo's NSGA-II (mean HV)", ""]
+        lines.append(f"R2SMMOPSO's mean HV is higher on {len(better)} and LOWER on {len(worse)} of 10 "
+                     f"functions (equal on {10 - len(better) - len(worse)}).")
+        if worse:
+            lines.append("Where ours is worse: " + "; ".join(
+                f"UF{k} ({a:.4f} vs {b:.4f}, {'significant' if s == '-' else 'not significant'})"
+                for k, a, b, s in worse) + ".")
+        lines.append("No parameter was tuned for this table: every algorithm runs its defaults.")
+    lines += ["", "## Wall time (same run, same machine)", "",
+              f"| algorithm | compile s | run s ({10 * args.seeds} runs: 10 UF x {args.seeds} seeds) | evaluations | evaluations/s |",
+              "|---|---|---|---|---|"]
+    for a in algs:
+        t = data[a]["timing"]
+        if a in OURS:
+            comp = sum(v["compile_s"] for v in t.values())
+            run_s = sum(v["run_s"] for v in t.values())
+        else:
+            comp, run_s = 0.0, sum(v["run_s"] for v in t.values())
+        evals = int(sum(stats[a][k]["evaluations"].sum() for k in ks))
+        lines.append(f"| {LABEL[a]} | {comp:.0f} | {run_s:.0f} | {evals:,} | {evals / run_s:,.0f} |")
+    lines += ["", "Timings from a shared 2-core CPU machine with other jobs running: indicative only; "
+              "`experiments/bench_moo.py` measures the UF1 ratio in one run.", ""]
+    provenance.write_text(args.out / "uf_comparison.md", "\n".join(lines))
+    provenance.write_json(args.out / "uf_comparison" / f"summary_{tag}.json", {
+        "hv_mean": {a: {k: float(stats[a][k]["hv"].mean()) for k in ks} for a in algs},
+        "igd_mean": {a: {k: float(stats[a][k]["igd"].mean()) for k in ks} for a in algs},
+        "meta": provenance.metadata(config, seed=0, extra_packages=("moocore", "pymoo"))})
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    import sys as _sys
+
+    from jaxplan.cli import main
+
+    _sys.exit(main(["uf-comparison", *_sys.argv[1:]]))
