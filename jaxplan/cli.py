@@ -18,11 +18,15 @@ COMMANDS: dict[str, str] = {
     "demo": "experiments.demo",
     "check": "experiments.check",
     "bench-core": "experiments.bench_core",
+    "bench-evaluate": "experiments.bench_evaluate",
     "abc-study": "experiments.abc_study",
     "uf-comparison": "experiments.uf_comparison",
     "bench-moo": "experiments.bench_moo",
     "prediction": "experiments.prediction",
     "bench-prediction": "experiments.bench_prediction",
+    "table3": "experiments.table3",
+    "fig8": "experiments.fig8",
+    "fig9": "experiments.fig9",
 }
 
 

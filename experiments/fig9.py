@@ -1,0 +1,266 @@
+"""Fig. 9: re-planning strategies compared on the same scenarios (paper task, same seeds).
+
+Strategies (jaxplan.realtime.Config optimizer / prediction):
+
+  kf+r2smmopso      Kalman forecast + R2SMMOPSO (the paper's strategy)
+  kf+mmopso         Kalman forecast + MMOPSO
+  kf+mopso          Kalman forecast + MOPSO
+  kf+nsga2          Kalman forecast + NSGA-II
+  static+r2smmopso  no prediction: the obstacle held at its last measurement, + R2SMMOPSO
+
+Every strategy runs paper_task(seed=s) with key PRNGKey(s) for the same seeds and the same
+optimiser sizes. Per run: S1 (arrival time), S2 (MuJoCo energy, mj_inverse), S3 (RMS jerk of the
+executed motion), MuJoCo robot-obstacle contacts and minimum distance, minimum true clearance
+(envelope, every frame), re-plan and fallback counts, and the wall time of the jitted run
+(the first run of a strategy in a process includes its compile and is left out of the
+mean). Per-frame latency median/p95
+comes from jaxplan.realtime.run_timed on --timed-seeds seeds per strategy (Python-driven frames,
+its own compile). Chunks --out/<strategy>/seed_NNN.json are skipped when present with the same
+config (resume). Writes --out/results.json, results.csv, fig9.png and --md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import sys
+import time
+from pathlib import Path
+
+import jaxplan  # noqa: F401  (sets XLA flags before jax)
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from experiments import plots  # noqa: E402
+from experiments.table3 import (add_loop_arguments, command_line, config_dict, enable_compile_cache,  # noqa: E402
+                                fmt, log, loop_config, mean_std, mission_metrics, read_chunk)
+from jaxplan import provenance, realtime, scenarios  # noqa: E402
+from jaxplan.robot import irb120  # noqa: E402
+
+STRATEGIES = {
+    "kf+r2smmopso": ("r2smmopso", "kf"),
+    "kf+mmopso": ("mmopso", "kf"),
+    "kf+mopso": ("mopso", "kf"),
+    "kf+nsga2": ("nsga2", "kf"),
+    "static+r2smmopso": ("r2smmopso", "static"),
+}
+METRICS = (  # key in a chunk's mission dict, label, scale
+    ("S1_arrival_s", "S1 arrival time (s)", 1.0),
+    ("S2_mujoco_energy_J", "S2 MuJoCo energy (J)", 1.0),
+    ("S3_executed_jerk_rms", "S3 RMS jerk (rad/s³)", 1.0),
+    ("collision", "MuJoCo collision rate", 1.0),
+    ("min_true_clearance_m", "min true clearance (mm)", 1e3),
+    ("mujoco_min_distance_m", "MuJoCo min distance (mm)", 1e3),
+    ("replans", "re-plans per run", 1.0),
+    ("fallbacks", "fallback stops per run", 1.0),
+    ("ms_per_frame", "wall per frame, jitted run (ms)", 1.0),
+)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_loop_arguments(p)
+    p.add_argument("--strategies", default=",".join(STRATEGIES),
+                   help=f"comma-separated subset of {list(STRATEGIES)}")
+    p.add_argument("--timed-seeds", type=int, default=1,
+                   help="seeds per strategy timed frame by frame with run_timed (0 = none)")
+    p.add_argument("--out", default="results/fig9", help="output folder")
+    p.add_argument("--md", default="results/fig9.md", help="markdown summary ('' = none)")
+    p.add_argument("--report-only", action="store_true", help="only summarise the chunks already there")
+
+
+def _strategies(arg: str) -> list[str]:
+    names = [s for s in arg.split(",") if s]
+    bad = [s for s in names if s not in STRATEGIES]
+    if bad or not names:
+        raise ValueError(f"--strategies: unknown {bad}; allowed {list(STRATEGIES)}")
+    return names
+
+
+def _run_seed(seed: int, cfg, args, robot) -> dict:
+    sc = scenarios.paper_task(seed=seed, robot=robot)
+    t0 = time.perf_counter()
+    trace = realtime.run(jax.random.PRNGKey(seed), sc, cfg, robot=robot)
+    jax.block_until_ready(trace.frames.t)
+    wall = time.perf_counter() - t0
+    m = mission_metrics(trace, sc, sim_rate=args.sim_rate)
+    m["collision"] = float(m["mujoco_contacts"] > 0)
+    return {"seed": seed, "run_wall_s": wall, "mission": m}
+
+
+def _timed(seed: int, cfg, robot) -> dict:
+    sc = scenarios.paper_task(seed=seed, robot=robot)
+    trace, timing = realtime.run_timed(jax.random.PRNGKey(seed), sc, cfg, robot=robot)
+    lat = np.asarray(timing["latency_s"]) * 1e3
+    rp = np.asarray(trace.frames.replanned) | np.asarray(trace.frames.fallback)
+    return {"seed": seed, "compile_s": float(timing["compile_s"]), "latency_ms": lat.tolist(),
+            "median_ms": float(np.median(lat)), "p95_ms": float(np.percentile(lat, 95)),
+            "max_ms": float(lat.max()),
+            "replan_frame_median_ms": float(np.median(lat[rp])) if rp.any() else None}
+
+
+def run(args) -> int:
+    enable_compile_cache()
+    names = _strategies(args.strategies)
+    robot = irb120(jnp.float64)
+    out = Path(args.out)
+    seeds = list(range(args.seed0, args.seed0 + args.seeds))
+    cfgs = {n: loop_config(args, optimizer=STRATEGIES[n][0], prediction=STRATEGIES[n][1]) for n in names}
+    results: dict = {n: {"runs": [], "timed": [], "config": config_dict(cfgs[n])} for n in names}
+    # phase 1: every strategy on every seed (in the order given); phase 2: frame-by-frame timing
+    for name in names:
+        cfg, cfg_d = cfgs[name], results[name]["config"]
+        first_call = True
+        for s in seeds:
+            path = out / name / f"seed_{s:03d}.json"
+            chunk = read_chunk(path, cfg_d)
+            if chunk is None and not args.report_only:
+                chunk = _run_seed(s, cfg, args, robot)
+                chunk["includes_compile"] = first_call
+                first_call = False
+                chunk["provenance"] = provenance.metadata(cfg_d, s)
+                provenance.write_json(path, chunk)
+                m = chunk["mission"]
+                log("fig9", f"{name} seed {s}: {chunk['run_wall_s']:.0f} s, replans {m['replans']}, "
+                    f"fallbacks {m['fallbacks']}, contacts {m['mujoco_contacts']}, "
+                    f"min clearance {m['min_true_clearance_m'] * 1e3:.0f} mm, arrival {m['S1_arrival_s']:.2f} s")
+            if chunk is not None:
+                results[name]["runs"].append(chunk)
+    for name in names:
+        cfg, cfg_d = cfgs[name], results[name]["config"]
+        for s in seeds[: args.timed_seeds]:
+            path = out / name / f"timed_{s:03d}.json"
+            chunk = read_chunk(path, cfg_d)
+            if chunk is None and not args.report_only:
+                log("fig9", f"{name} seed {s}: run_timed (compiles the frame step) ...")
+                chunk = _timed(s, cfg, robot)
+                chunk["provenance"] = provenance.metadata(cfg_d, s)
+                provenance.write_json(path, chunk)
+                log("fig9", f"{name} seed {s}: latency median {chunk['median_ms']:.1f} ms, p95 {chunk['p95_ms']:.1f} ms")
+            if chunk is not None:
+                results[name]["timed"].append(chunk)
+    results = {n: results[n] for n in STRATEGIES if n in results}  # canonical order for tables/plots
+    summary = summarise(results, seeds)
+    cmd = command_line("fig9", args)
+    provenance.write_json(out / "results.json", {"summary": summary, "command": cmd,
+                                                 "provenance": provenance.metadata({"strategies": names, "args": vars(args)
+                                                                                    | {"_run": None}}, args.seed0)})
+    provenance.write_text(out / "results.csv", _csv(results))
+    plots.bars(list(summary["strategies"]),
+               {label: ([summary["strategies"][n][key][0] * scale for n in summary["strategies"]],
+                        [summary["strategies"][n][key][1] * scale for n in summary["strategies"]])
+                for key, label, scale in METRICS},
+               out / "fig9.png", title=f"strategies on paper_task, seeds {seeds[0]}..{seeds[-1]} (mean ± std)")
+    if args.md:
+        provenance.write_text(args.md, markdown(summary, cmd, results))
+    for n, s in summary["strategies"].items():
+        print(f"{n:18s} runs {s['n']:3d}  S1 {fmt(*s['S1_arrival_s'][:2])} s  S2 {fmt(*s['S2_mujoco_energy_J'][:2], 1)} J  "
+              f"S3 {fmt(*s['S3_executed_jerk_rms'][:2])}  collisions {s['collision_runs']}/{s['n']}  "
+              f"min clear {fmt(s['min_true_clearance_m'][0] * 1e3, s['min_true_clearance_m'][1] * 1e3, 0)} mm  "
+              f"replans {fmt(*s['replans'][:2], 1)}  latency median {s['latency_median_ms']} p95 {s['latency_p95_ms']} ms")
+    return 0
+
+
+def summarise(results: dict, seeds: list[int]) -> dict:
+    out: dict = {"seeds": seeds, "strategies": {}}
+    for name, r in results.items():
+        frames = r["config"]["num_frames"]
+        ms = [c["mission"] | {"ms_per_frame": np.nan if c.get("includes_compile") else
+                              1e3 * c["run_wall_s"] / frames} for c in r["runs"]]
+        s = {key: mean_std([m[key] for m in ms]) for key, _, _ in METRICS}
+        s["n"] = len(ms)
+        s["collision_runs"] = int(sum(m["mujoco_contacts"] > 0 for m in ms))
+        s["within_limits_runs"] = int(sum(bool(m["within_limits"]) for m in ms))
+        s["arrived_runs"] = int(sum(bool(m["arrived"]) for m in ms))
+        lat = np.concatenate([np.asarray(t["latency_ms"]) for t in r["timed"]]) if r["timed"] else np.array([])
+        s["latency_median_ms"] = float(np.median(lat)) if lat.size else None
+        s["latency_p95_ms"] = float(np.percentile(lat, 95)) if lat.size else None
+        s["latency_max_ms"] = float(lat.max()) if lat.size else None
+        s["latency_seeds"] = [t["seed"] for t in r["timed"]]
+        s["step_compile_s"] = [t["compile_s"] for t in r["timed"]]
+        out["strategies"][name] = s
+    # does prediction matter? per seed, static vs KF (R2SMMOPSO both)
+    kf = {c["seed"]: c["mission"] for c in results.get("kf+r2smmopso", {}).get("runs", [])}
+    st = {c["seed"]: c["mission"] for c in results.get("static+r2smmopso", {}).get("runs", [])}
+    both = sorted(set(kf) & set(st))
+    cases = []
+    for s in both:
+        a, b = kf[s], st[s]
+        cases.append({"seed": s, "kf_min_clearance_mm": 1e3 * a["min_true_clearance_m"],
+                      "static_min_clearance_mm": 1e3 * b["min_true_clearance_m"],
+                      "kf_mujoco_min_distance_mm": 1e3 * a["mujoco_min_distance_m"],
+                      "static_mujoco_min_distance_mm": 1e3 * b["mujoco_min_distance_m"],
+                      "kf_contacts": a["mujoco_contacts"], "static_contacts": b["mujoco_contacts"],
+                      "kf_replans": a["replans"], "static_replans": b["replans"],
+                      "kf_first_replan_t": a["first_event_t"], "static_first_replan_t": b["first_event_t"]})
+    out["prediction_cases"] = cases
+    out["static_closer_seeds"] = [c["seed"] for c in cases
+                                  if c["static_mujoco_min_distance_mm"] < c["kf_mujoco_min_distance_mm"]]
+    out["static_collides_kf_not_seeds"] = [c["seed"] for c in cases if c["static_contacts"] > 0 and c["kf_contacts"] == 0]
+    return out
+
+
+def _csv(results: dict) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    keys = ["S1_arrival_s", "S2_mujoco_energy_J", "S3_executed_jerk_rms", "mujoco_contacts", "mujoco_min_distance_m",
+            "min_true_clearance_m", "replans", "fallbacks", "arrived", "within_limits", "first_event_t"]
+    w.writerow(["strategy", "seed", *keys, "run_wall_s", "includes_compile"])
+    for name, r in results.items():
+        for c in r["runs"]:
+            w.writerow([name, c["seed"], *(c["mission"][k] for k in keys), c["run_wall_s"], c.get("includes_compile")])
+    return buf.getvalue()
+
+
+def markdown(summary: dict, cmd: str, results: dict) -> str:
+    seeds = summary["seeds"]
+    anycfg = next(iter(results.values()))["config"]
+    L = ["# Fig. 9: strategies compared (paper task, same seeds)", "",
+         f"Command: `{cmd}`", "",
+         f"Seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}), paper_task(seed=s), key PRNGKey(s), the same for every "
+         f"strategy. Sizes: {anycfg['num_particles']} particles, archive {anycfg['archive_size']}, "
+         f"{anycfg['num_iterations']} iterations per re-plan, {anycfg['num_frames']} frames at 30 Hz. "
+         "Mean ± std over seeds. Figure: `results/fig9/fig9.png`; per-run numbers: `results/fig9/results.csv`.", "",
+         "| strategy | runs | S1 arrival (s) | S2 MuJoCo energy (J) | S3 RMS jerk (rad/s³) | collision runs "
+         "| min true clearance (mm) | MuJoCo min distance (mm) | re-plans | fallbacks | latency median / p95 (ms) |",
+         "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for n, s in summary["strategies"].items():
+        lat = ("n/a" if s["latency_median_ms"] is None else
+               f"{s['latency_median_ms']:.1f} / {s['latency_p95_ms']:.1f}")
+        L.append(f"| {n} | {s['n']} | {fmt(*s['S1_arrival_s'][:2])} | {fmt(*s['S2_mujoco_energy_J'][:2], 1)} "
+                 f"| {fmt(*s['S3_executed_jerk_rms'][:2])} | {s['collision_runs']} / {s['n']} "
+                 f"| {fmt(s['min_true_clearance_m'][0] * 1e3, s['min_true_clearance_m'][1] * 1e3, 0)} "
+                 f"| {fmt(s['mujoco_min_distance_m'][0] * 1e3, s['mujoco_min_distance_m'][1] * 1e3, 0)} "
+                 f"| {fmt(*s['replans'][:2], 1)} | {fmt(*s['fallbacks'][:2], 1)} | {lat} |")
+    L += ["", "Latency: per-frame wall time of `jaxplan.realtime.run_timed` (the jitted frame step driven from "
+          "Python, compile excluded) on seed(s) " + ", ".join(
+              f"{n}: {s['latency_seeds']}" for n, s in summary["strategies"].items()) +
+          "; median over all frames (most frames only check the plan), p95 catches the re-plan frames. "
+          "Timings were taken on a shared 2-core CPU under load from other jobs: they are inflated and only "
+          "comparable with each other roughly; regenerate on a quiet machine before quoting them.", ""]
+    L += ["## Does the prediction matter? (KF vs static, both R2SMMOPSO)", ""]
+    cases = summary["prediction_cases"]
+    if cases:
+        L += ["| seed | KF min clearance (mm) | static min clearance (mm) | KF MuJoCo min dist (mm) | "
+              "static MuJoCo min dist (mm) | KF contacts | static contacts | KF first re-plan (s) | static first re-plan (s) |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        for c in cases:
+            ft = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
+            L.append(f"| {c['seed']} | {c['kf_min_clearance_mm']:.0f} | {c['static_min_clearance_mm']:.0f} | "
+                     f"{c['kf_mujoco_min_distance_mm']:.0f} | {c['static_mujoco_min_distance_mm']:.0f} | "
+                     f"{c['kf_contacts']} | {c['static_contacts']} | {ft(c['kf_first_replan_t'])} | "
+                     f"{ft(c['static_first_replan_t'])} |")
+        L += ["", f"Static comes closer than KF (MuJoCo min distance) on seeds {summary['static_closer_seeds']} "
+              f"({len(summary['static_closer_seeds'])} of {len(cases)}); static collides while KF does not on seeds "
+              f"{summary['static_collides_kf_not_seeds']}.", ""]
+    return "\n".join(L) + "\n"
+
+
+if __name__ == "__main__":
+    from jaxplan.cli import main
+
+    sys.exit(main(["fig9", *sys.argv[1:]]))
