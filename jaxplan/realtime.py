@@ -141,6 +141,7 @@ class Frame(NamedTuple):
     estimate: Array  # (O, 3) position estimate used for the forecast
     forecast_means: Array  # (O, G, 3) lead times horizon_grid
     forecast_sigma: Array  # (O, G)
+    forecast_mask: Array  # (O,) obstacles in the forecast (seen, not padding)
     predicted_clearance: Array  # of the remaining plan before the decision
     true_clearance: Array  # robot vs the true obstacles at t
     triggered: Array
@@ -282,6 +283,72 @@ def _duration_upper(robot: Robot, q, qg, t_min, num_segments):
     return jnp.maximum(jnp.maximum(2.0 * t_ref, 1.0), 2 * t_min)
 
 
+_SEED_DIRECTIONS = (
+    (0.0, -0.5, -1.0, 0.0, 0.0, 0.0),  # shoulder back, elbow up: over an obstacle in front
+    (0.0, 0.5, 1.0, 0.0, 0.0, 0.0),  # forward and down
+    (1.0, 0.0, 0.0, 0.0, 0.0, 0.0),  # around the base, one way
+    (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0),  # and the other
+)
+
+
+def seed_candidates(problem: planner.ReplanProblem, limit_scale=1.0,
+                    lifts=(0.25, 0.5), safety=(1.3, 2.0)) -> Array:
+    """Structured starting points for the swarm (traced): detours around the straight path.
+
+    Vias on the straight joint-space line from the current configuration to the goal, unmoved
+    or displaced by ``lift`` rad along each of :data:`_SEED_DIRECTIONS`; each segment's
+    duration ``safety`` times its rest-to-rest time within the limits (at least the box's
+    lower bound). ``(1 + 4 len(lifts)) len(safety)`` rows, clipped into the box. Random particles
+    alone rarely start feasible in a 15-dimensional box; these give the swarm feasible or
+    nearly feasible plans to improve on (MMOPSO itself is unchanged).
+    """
+    K = problem.num_segments
+    dtype = problem.q0.dtype
+    q0, qg = problem.q0, problem.qg
+    frac = (jnp.arange(1, K) / K).astype(dtype)[:, None]
+    line = q0 + frac * (qg - q0)  # (K-1, 6)
+    dirs = jnp.asarray(_SEED_DIRECTIONS, dtype)
+    dirs = dirs / jnp.linalg.norm(dirs, axis=-1, keepdims=True)
+    offsets = jnp.concatenate([jnp.zeros((1, NUM_JOINTS), dtype),
+                               (jnp.asarray(lifts, dtype)[:, None, None] * dirs[None]).reshape(-1, NUM_JOINTS)])
+    vias = line[None] + offsets[:, None, :]  # (V, K-1, 6)
+    knots = jnp.concatenate([jnp.broadcast_to(q0, (vias.shape[0], 1, NUM_JOINTS)), vias,
+                             jnp.broadcast_to(qg, (vias.shape[0], 1, NUM_JOINTS))], axis=1)
+    t_rr = tr.rest_to_rest_time(problem.robot, jnp.diff(knots, axis=1), limit_scale)  # (V, K)
+    lo, hi = problem.lower, problem.upper
+    rows = []
+    for f in safety:
+        T = jnp.maximum(f * t_rr, lo[-K:] * 1.5)
+        rows.append(jnp.concatenate([vias.reshape(vias.shape[0], -1), T], axis=-1))
+    return jnp.clip(jnp.concatenate(rows), lo, hi)
+
+
+def _problem(robot, scenario, config, template, q, qd, qdd, fc) -> planner.ReplanProblem:
+    """The re-planning problem from the current state and forecast (traced; template from the host)."""
+    t_hi = _duration_upper(robot, q, scenario.q_goal, config.t_min, config.num_segments)
+    upper = template.upper.at[-config.num_segments:].set(t_hi)
+    return dataclasses.replace(template, q0=q, qd0=qd, qdd0=qdd, qg=scenario.q_goal.astype(robot.dtype),
+                               forecast=fc, upper=upper)
+
+
+def problem_at(trace: Trace, scenario: Scenario, config: Config, frame: int, *,
+               robot: Robot | None = None) -> planner.ReplanProblem:
+    """The re-planning problem the loop built at ``frame`` (state and forecast as recorded).
+
+    Use it to compare plans on exactly the problem the optimiser saw, e.g. the non-optimised
+    reference plan (:func:`jaxplan.planner.reference_plan`) against the chosen one
+    (``trace.frames.chosen_x[frame]``) for the paper's Table 3.
+    """
+    _check(scenario, config)
+    robot = irb120(scenario.q_start.dtype) if robot is None else robot
+    f = jax.tree_util.tree_map(lambda x: x[frame], trace.frames)
+    template = _template_problem(robot, scenario, config, scenario.num_obstacles)
+    lead = jnp.linspace(0.0, config.horizon, config.horizon_points).astype(robot.dtype)
+    fc = planner.Forecast(times=lead, means=f.forecast_means, sigma=f.forecast_sigma,
+                          radius=scenario.obstacle_radius.astype(robot.dtype), mask=f.forecast_mask)
+    return _problem(robot, scenario, config, template, f.q, f.qd, f.qdd, fc)
+
+
 def _frame_step(robot: Robot, scenario: Scenario, config: Config, template: planner.ReplanProblem,
                 carry: Carry, inputs):
     k, key, z, R = inputs
@@ -337,19 +404,19 @@ def _frame_step(robot: Robot, scenario: Scenario, config: Config, template: plan
     triggered = (pred < config.trigger_margin) | stopped_away
 
     # 6. re-plan
-    t_hi = _duration_upper(robot, q, scenario.q_goal, config.t_min, config.num_segments)
     K = config.num_segments
-    upper = template.upper.at[-K:].set(t_hi)
-    problem = dataclasses.replace(template, q0=q, qd0=qd, qdd0=qdd, qg=scenario.q_goal.astype(dtype),
-                                  forecast=fc, upper=upper)
+    problem = _problem(robot, scenario, config, template, q, qd, qdd, fc)
     mproblem = moo.Problem(fn=_fitness, lower=problem.lower, upper=problem.upper, num_objectives=3,
                            data=problem)
     opt = OPTIMIZERS[config.optimizer]
     D = problem.num_vars
 
     def replan(_):
-        x0 = carry.arch_x if config.warm_start else None
-        v0 = carry.arch_valid if config.warm_start else None
+        seeds = seed_candidates(problem, config.replan.limit_scale)
+        x0, v0 = seeds, jnp.ones((seeds.shape[0],), bool)
+        if config.warm_start:
+            x0 = jnp.concatenate([seeds, carry.arch_x])
+            v0 = jnp.concatenate([v0, carry.arch_valid])
         state, trace_ = opt.run(key, mproblem, config.optimizer_params(), num_particles=config.num_particles,
                                 archive_size=config.archive_size, num_iterations=config.num_iterations,
                                 x0=x0, x0_valid=v0)
@@ -383,7 +450,7 @@ def _frame_step(robot: Robot, scenario: Scenario, config: Config, template: plan
     new_carry = Carry(plan=plan, plan_t0=plan_t0, kf_x=kf_x, kf_P=kf_P, started=started, last_z=last_z,
                       arch_x=arch_x, arch_valid=arch_valid, fallback=fallback)
     frame = Frame(t=t, q=q, qd=qd, qdd=qdd, z=z, estimate=estimate, forecast_means=means,
-                  forecast_sigma=sigma, predicted_clearance=pred, true_clearance=true_clear,
+                  forecast_sigma=sigma, forecast_mask=ok, predicted_clearance=pred, true_clearance=true_clear,
                   triggered=triggered, replanned=replanned, fallback=fell_back, feasible_found=feasible,
                   chosen_x=x, chosen_F=Fx, evaluations=evals, plan_coeffs=plan.coeffs,
                   plan_durations=plan.durations, plan_t0=plan_t0, at_goal=at_goal)

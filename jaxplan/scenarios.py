@@ -140,20 +140,59 @@ def _truth_grid(duration: float, truth_dt: float) -> jnp.ndarray:
     return jnp.arange(n) * truth_dt
 
 
-def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, speed=(0.25, 0.25),
-               cross_fraction: float = 0.5, duration: float = 12.0, truth_dt: float = 0.01,
+def reach(point, t_cross, ts, *, start, move_s=0.8, dwell_s=0.5) -> motion.Motion:
+    """A hand reaching into the workspace: rest at ``start``, a minimum-jerk move that arrives at
+    ``point`` at ``t_cross``, a dwell of ``dwell_s`` there, and a minimum-jerk withdrawal to
+    ``start`` (Flash & Hogan profile ``s(u) = 10u^3 - 15u^4 + 6u^5``; C2, finite jerk).
+
+    Args:
+        point, start: ``(3,)`` m. t_cross: arrival time (s). ts: ``(T,)`` s.
+        move_s: duration of each move (s). dwell_s: time spent at ``point`` (s).
+    """
+    ts = jnp.asarray(ts)
+    point = jnp.asarray(point, ts.dtype)
+    start = jnp.asarray(start, ts.dtype)
+
+    def profile(u):
+        u = jnp.clip(u, 0.0, 1.0)
+        s = u ** 3 * (10 - 15 * u + 6 * u * u)
+        ds = 30 * u * u * (1 - u) ** 2
+        dds = 60 * u * (1 - u) * (1 - 2 * u)
+        return s, ds, dds
+
+    s_in, ds_in, dds_in = profile((ts - (t_cross - move_s)) / move_s)
+    s_out, ds_out, dds_out = profile((ts - (t_cross + dwell_s)) / move_s)
+    s = s_in - s_out
+    ds = (ds_in - ds_out) / move_s
+    dds = (dds_in - dds_out) / move_s ** 2
+    d = point - start
+    return motion.Motion(start + s[:, None] * d, ds[:, None] * d, dds[:, None] * d)
+
+
+def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, kind: str = "reach",
+               reach_from: float = 0.45, speed=(0.25, 0.25), cross_fraction: float = 0.5,
+               duration: float = 12.0, truth_dt: float = 0.01,
                camera: camera_mod.Camera | None = None, robot: Robot | None = None) -> Scenario:
     """The paper's grasping task with one obstacle that crosses the nominal path mid-motion.
 
     The nominal path is the rest-to-rest quintic between the task's start and goal at half the
     Table 2 limits (:func:`nominal_duration`). The obstacle (a sphere, hand-sized by default)
-    passes in a straight, nearly horizontal line, at ``speed`` (m/s, a (lo, hi) range sampled
-    from ``seed``), through the flange's nominal position at ``cross_fraction`` of the nominal
-    duration, at that same time. Seeds change its direction and speed.
+    is at the flange's nominal position at ``cross_fraction`` of the nominal duration, at that
+    same time:
+
+    * ``kind="reach"`` (default): a human hand (:func:`reach`) resting ``reach_from`` m out from
+      the robot (radially, at the crossing height, turned by a random angle of up to 30 deg
+      from ``seed``) reaches into the path, dwells 0.5 s, and withdraws -- it enters from
+      outside the robot's envelope and leaves again;
+    * ``kind="line"``: a straight, nearly horizontal pass at ``speed`` (m/s, a (lo, hi) range)
+      in a random direction from ``seed``.
 
     Raises:
-        ValueError: for a non-positive radius, duration or truth_dt, or cross_fraction outside (0, 1).
+        ValueError: for a non-positive radius, duration or truth_dt, cross_fraction outside
+            (0, 1), or an unknown kind.
     """
+    if kind not in ("reach", "line"):
+        raise ValueError(f"kind must be 'reach' or 'line', got {kind!r}")
     if not obstacle_radius > 0:
         raise ValueError(f"obstacle_radius must be > 0 (m), got {obstacle_radius}")
     if not (duration > 0 and truth_dt > 0):
@@ -168,8 +207,17 @@ def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, speed=(0.25, 0.2
     q_cross = trajectory.sample(plan, jnp.asarray([t_cross]))[0][0]
     point = kinematics.flange(robot, q_cross)[:3, 3]
     ts = _truth_grid(duration, truth_dt)
-    params = motion.CrossingParams(speed=speed, vertical=0.1, acc_std=0.0)
-    m = motion.crossing(jax.random.PRNGKey(seed), point, t_cross, ts, params)
+    key = jax.random.PRNGKey(seed)
+    if kind == "reach":
+        radial = np.array([float(point[0]), float(point[1]), 0.0])
+        radial /= np.linalg.norm(radial)
+        angle = float(jax.random.uniform(key, (), minval=-np.pi / 6, maxval=np.pi / 6))
+        c, s_ = np.cos(angle), np.sin(angle)
+        out = np.array([c * radial[0] - s_ * radial[1], s_ * radial[0] + c * radial[1], 0.0])
+        m = reach(point, t_cross, ts, start=np.asarray(point) + reach_from * out)
+    else:
+        params = motion.CrossingParams(speed=speed, vertical=0.1, acc_std=0.0)
+        m = motion.crossing(key, point, t_cross, ts, params)
     cam = camera_mod.kinect() if camera is None else camera
     dtype = robot.dtype
     return Scenario(

@@ -125,8 +125,10 @@ def validate(trace_or_trajectory, scenario: Scenario, *, robot: Robot | None = N
     obs_geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle_{k}") for k in range(num_obs)]
     mask = np.asarray(scenario.obstacle_mask)
     radii = np.asarray(scenario.obstacle_radius, float)
-    for k, g in enumerate(obs_geoms):
+    for k, g in enumerate(obs_geoms):  # the broad phase reads rbound/aabb: keep them in step
         model.geom_size[g, 0] = radii[k]
+        model.geom_rbound[g] = radii[k]
+        model.geom_aabb[g] = (0.0, 0.0, 0.0, radii[k], radii[k], radii[k])
     p_obs = np.asarray(obstacle_state(scenario, jnp.asarray(traj.t))[0], float)  # (n, O, 3)
     obs_set = set(g for k, g in enumerate(obs_geoms) if mask[k])
     robot_set = set(robot_geoms)
@@ -151,7 +153,7 @@ def validate(trace_or_trajectory, scenario: Scenario, *, robot: Robot | None = N
         for k, og in enumerate(obs_geoms):
             if mask[k]:
                 for rg in robot_geoms:
-                    min_dist = min(min_dist, mujoco.mj_geomDistance(model, data, rg, og, 1.0, None))
+                    min_dist = min(min_dist, mujoco.mj_geomDistance(model, data, rg, og, 10.0, None))
         data_dyn.qpos[:], data_dyn.qvel[:], data_dyn.qacc[:] = traj.q[i], traj.qd[i], traj.qdd[i]
         mujoco.mj_inverse(model_dyn, data_dyn)
         tau_qd = data_dyn.qfrc_inverse * traj.qd[i]

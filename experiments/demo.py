@@ -1,0 +1,192 @@
+"""Run the paper's task end to end: camera, Kalman prediction, R2SMMOPSO re-planning, MuJoCo check.
+
+The IRB 120 moves from the paper's (24, 112, 14) mm to (-32, 553, -31) mm (in the work-object
+frame of ``jaxplan.scenarios``) while a sphere crosses its nominal path mid-motion. Every camera
+frame (30 Hz) the loop updates the Kalman filter, forecasts the obstacle, checks the remaining
+plan and re-plans with R2SMMOPSO when the predicted clearance drops under the margin. The
+executed motion is then played in MuJoCo with the obstacle on its true path (contacts, minimum
+distance, limits at 1 kHz, torques).
+
+Writes DIR/summary.json (S1/S2/S3 before and after optimisation, MuJoCo contacts, minimum true
+clearance, re-plans, per-frame latency, maximum jerk per joint, compile time, provenance),
+DIR/trajectory.npz (t, q at 200 Hz, true obstacle positions and radii), DIR/fig5.png (paths)
+and DIR/fig8.png (joint q, qd, qdd, qddd with the limits).
+
+"Before optimisation" is the non-optimised reference plan (``jaxplan.planner.reference_plan``)
+and "after" the plan R2SMMOPSO chose, both scored on the re-planning problem of the first
+re-plan (same state, same forecast).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
+    p.add_argument("--seed", type=int, default=0, help="scenario and run seed (default 0)")
+    p.add_argument("--frames", type=int, default=240, help="camera frames at 30 Hz (default 240 = 8 s)")
+    p.add_argument("--particles", type=int, default=24, help="swarm size per re-plan (default 24)")
+    p.add_argument("--iterations", type=int, default=16, help="optimiser iterations per re-plan (default 16)")
+    p.add_argument("--optimizer", default="r2smmopso", choices=["r2smmopso", "mmopso", "mopso", "nsga2"])
+    p.add_argument("--prediction", default="kf", choices=["kf", "static"],
+                   help="kf: Kalman forecast; static: obstacle assumed still at its last measurement")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _progress(quiet: bool):
+    start = time.perf_counter()
+
+    tty = sys.stderr.isatty()
+
+    def show(k: int, n: int) -> None:
+        if quiet or (not tty and k % max(n // 10, 1) and k != n):
+            return
+        width = 30
+        done = int(width * k / n)
+        rate = k / max(time.perf_counter() - start, 1e-9)
+        end = "" if tty else "\n"
+        sys.stderr.write(f"\r  frames [{'#' * done}{'.' * (width - done)}] {k}/{n}  {rate:5.1f} frames/s{end}")
+        if k == n and tty:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def jerk_rms_total(t, qddd, t_end) -> float:
+    """S3 of a sampled motion: sum over joints of sqrt(1/T integral jerk^2 dt) on [0, t_end]."""
+    import numpy as np
+
+    keep = t <= t_end + 1e-12
+    tt, jj = t[keep], qddd[keep]
+    if tt.size < 2 or t_end <= 0:
+        return float("nan")
+    return float(np.sum(np.sqrt(np.trapezoid(jj ** 2, tt, axis=0) / t_end)))
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.frames < 2 or args.particles < 1 or args.iterations < 1:
+        raise ValueError("--frames must be >= 2, --particles and --iterations >= 1")
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxplan
+    from jaxplan import planner, provenance, realtime, scenarios, sim
+
+    out = args.out
+    t_start = time.perf_counter()
+    robot = jaxplan.irb120()
+    scenario = scenarios.paper_task(seed=args.seed, robot=robot)
+    config = realtime.Config(num_frames=args.frames, num_particles=args.particles,
+                             archive_size=args.particles, num_iterations=args.iterations,
+                             optimizer=args.optimizer, prediction=args.prediction)
+    print(f"jaxplan demo: paper task, seed {args.seed}, {args.frames} frames at {config.frame_rate:g} Hz, "
+          f"{args.optimizer} ({args.particles} particles x {args.iterations} iterations), prediction {args.prediction}",
+          flush=True)
+    print("  compiling the frame step (once) ...", file=sys.stderr, flush=True)
+    trace, timing = realtime.run_timed(jax.random.PRNGKey(args.seed), scenario, config,
+                                       robot=robot, progress=_progress(args.quiet))
+    f = trace.frames
+    replanned = np.asarray(f.replanned)
+    fallback = np.asarray(f.fallback)
+    decided = np.flatnonzero(replanned | fallback)
+    lat_ms = 1000.0 * np.asarray(timing["latency_s"])
+
+    # Before / after on the first re-plan's problem.
+    before = after = None
+    first = int(decided[0]) if decided.size else None
+    if first is not None:
+        problem = realtime.problem_at(trace, scenario, config, first, robot=robot)
+        x_ref, info = planner.reference_plan(problem)
+        F_before = np.asarray(info["F"], float)
+        F_after, V_after = jax.jit(planner.evaluate)(problem, jnp.asarray(f.chosen_x[first]))
+        before = {"F": F_before.tolist(), "feasible": info["feasible"], "violation": info["violation"]}
+        after = {"F": np.asarray(F_after).tolist(), "feasible": bool(np.asarray(V_after) <= 0),
+                 "violation": float(V_after)}
+
+    print("  MuJoCo validation at 1 kHz ...", file=sys.stderr, flush=True)
+    report = sim.validate(trace, scenario, robot=robot, rate_hz=1000.0)
+    t_dense, q_dense, qd_dense, qdd_dense, qddd_dense = trace.executed(1000.0)
+    arrival = trace.arrival_time()
+    t_end = arrival if np.isfinite(arrival) else float(t_dense[-1])
+    mission = {"S1_arrival_s": arrival, "S2_energy_J_mj_inverse": report.energy_J,
+               "S3_jerk_rms": jerk_rms_total(t_dense, qddd_dense, t_end)}
+
+    def pair(i):
+        return {"before": None if before is None else before["F"][i],
+                "after": None if after is None else after["F"][i]}
+
+    summary = {
+        "S1": pair(0), "S2": pair(1), "S3": pair(2),
+        "before_feasible": None if before is None else before["feasible"],
+        "after_feasible": None if after is None else after["feasible"],
+        "first_replan_frame": first,
+        "mission": mission,
+        "mujoco_contacts": report.contacts,
+        "min_true_clearance_m": report.min_distance,
+        "min_true_clearance_frames_m": float(np.min(np.asarray(f.true_clearance))),
+        "replans": int(replanned.sum()),
+        "fallbacks": int(fallback.sum()),
+        "reached_goal": bool(np.asarray(f.at_goal)[-1]),
+        "within_limits_dense": report.within_limits,
+        "max_jerk_per_joint": report.max_abs_qddd.tolist(),
+        "paper_max_jerk": 5.784,
+        "latency_ms": {"median": float(np.median(lat_ms)), "p95": float(np.percentile(lat_ms, 95)),
+                       "max": float(lat_ms.max()),
+                       "replan_median": float(np.median(lat_ms[decided])) if decided.size else None},
+        "compile_s": timing["compile_s"],
+        "wall_s": None,
+        "validation": report.to_dict(),
+        "meta": provenance.metadata({k: v for k, v in vars(args).items() if not k.startswith("_")},
+                                    seed=args.seed),
+    }
+
+    t100 = np.arange(0.0, t_dense[-1] + 1e-9, 1.0 / 200.0)
+    idx = np.minimum(np.round(t100 * 1000.0).astype(int), t_dense.shape[0] - 1)
+    p_obs = np.asarray(scenarios.obstacle_state(scenario, jnp.asarray(t100))[0])
+    provenance.write_npz(f"{out}/trajectory.npz", t=t100, q=q_dense[idx], qd=qd_dense[idx],
+                         obstacle_pos=p_obs, obstacle_radius=np.asarray(scenario.obstacle_radius))
+    if not args.no_figures:
+        from experiments import plots
+
+        plots.fig5(trace, scenario, f"{out}/fig5.png", robot=robot)
+        plots.fig8(t_dense, q_dense, qd_dense, qdd_dense, qddd_dense, robot, f"{out}/fig8.png")
+    summary["wall_s"] = time.perf_counter() - t_start
+    provenance.write_json(f"{out}/summary.json", summary)
+
+    def fmt(v, spec=".3f"):
+        return "-" if v is None else format(v, spec)
+
+    rows = [
+        ("", "before", "after"),
+        ("S1 time (s)", fmt(summary["S1"]["before"]), fmt(summary["S1"]["after"])),
+        ("S2 energy (J)", fmt(summary["S2"]["before"]), fmt(summary["S2"]["after"])),
+        ("S3 jerk (rad/s^3)", fmt(summary["S3"]["before"]), fmt(summary["S3"]["after"])),
+    ]
+    print("\n  first re-plan (frame {}): reference plan vs chosen plan".format(first))
+    for r in rows:
+        print(f"    {r[0]:<20}{r[1]:>10}{r[2]:>10}")
+    print(f"  mission: arrival {fmt(arrival, '.2f')} s, energy {report.energy_J:.2f} J (mj_inverse), "
+          f"S3 {fmt(mission['S3_jerk_rms'])}")
+    print(f"  MuJoCo contacts {report.contacts}, min true clearance {report.min_distance:.4f} m, "
+          f"within limits (1 kHz): {report.within_limits}")
+    print(f"  re-plans {summary['replans']}, fallbacks {summary['fallbacks']}, reached goal {summary['reached_goal']}")
+    print(f"  max |jerk| per joint {np.round(report.max_abs_qddd, 2).tolist()} rad/s^3 (paper: < 5.784)")
+    print(f"  latency per frame: median {summary['latency_ms']['median']:.2f} ms, p95 "
+          f"{summary['latency_ms']['p95']:.1f} ms; compile {timing['compile_s']:.1f} s (apart)")
+    print(f"  wrote {out}/summary.json, trajectory.npz" + ("" if args.no_figures else ", fig5.png, fig8.png")
+          + f" in {summary['wall_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    from jaxplan.cli import main
+
+    sys.exit(main(["demo", *sys.argv[1:]]))

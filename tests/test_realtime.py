@@ -1,0 +1,147 @@
+"""The closed loop: splices are continuous, re-plans follow the prediction, pieces against numpy."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxplan
+from jaxplan import realtime, scenarios, sim, trajectory
+
+# Small sizes: the loop compiles once per static config (the optimiser and MJX are inside).
+CONFIG = realtime.Config(num_frames=75, num_particles=8, archive_size=8, num_iterations=3,
+                         horizon_points=9)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return jaxplan.irb120()
+
+
+@pytest.fixture(scope="module")
+def crossing(robot):
+    sc = scenarios.paper_task(robot=robot)
+    return sc, realtime.run(jax.random.PRNGKey(0), sc, CONFIG, robot=robot)
+
+
+@pytest.fixture(scope="module")
+def far(robot, crossing):
+    sc, _ = crossing
+    far = dataclasses.replace(sc, obstacle_p=sc.obstacle_p + jnp.array([3.0, 0.0, 0.0]))
+    return far, realtime.run(jax.random.PRNGKey(0), far, CONFIG, robot=robot)
+
+
+def test_choose_is_the_normalised_tchebycheff_minimum():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        F = rng.uniform(0, 10, (12, 3))
+        V = np.where(rng.uniform(size=12) < 0.4, rng.uniform(0.1, 1, 12), 0.0)
+        valid = rng.uniform(size=12) < 0.9
+        i, ok = realtime.choose(jnp.asarray(F), jnp.asarray(V), jnp.asarray(valid))
+        feas = valid & (V <= 0)
+        assert bool(ok) == feas.any()
+        if feas.any():
+            Ff = F[feas]
+            Fn = (F - Ff.min(0)) / np.where(Ff.max(0) > Ff.min(0), Ff.max(0) - Ff.min(0), 1)
+            score = np.where(feas, Fn.max(1), np.inf)
+            assert int(i) == int(np.argmin(score))
+
+
+def test_stop_plan_starts_at_the_state_and_ends_at_rest(robot):
+    q = jnp.asarray([0.1, 0.3, 0.2, 0.0, 0.5, 0.0])
+    qd = jnp.asarray([0.8, -0.5, 0.3, 0.2, 0.0, 0.5])
+    qdd = jnp.asarray([1.0, 0.5, -0.5, 0.0, 0.3, 0.0])
+    plan = realtime.stop_plan(robot, q, qd, qdd, 3)
+    s = trajectory.sample(plan, jnp.asarray([0.0, float(plan.duration)]))
+    np.testing.assert_allclose(np.asarray(s[0][0]), q, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(s[1][0]), qd, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(s[2][0]), qdd, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(s[1][1]), 0.0, atol=1e-12)
+    dense = sim.from_plan(plan, 2000.0)
+    assert (np.abs(dense.qd).max(0) <= np.asarray(robot.qd_max) * (1 + 1e-6)).all()
+    assert (np.abs(dense.qddd).max(0) <= np.asarray(robot.qddd_max) * (1 + 1e-6)).all()
+
+
+def test_seed_candidates_lie_in_the_box(robot):
+    problem = jaxplan.planner.example_problem(robot)
+    X = realtime.seed_candidates(problem)
+    assert X.shape == (18, problem.num_vars)
+    assert (np.asarray(X) >= np.asarray(problem.lower)).all() and (np.asarray(X) <= np.asarray(problem.upper)).all()
+
+
+def test_splices_are_continuous_in_q_qd_qdd(crossing):
+    sc, trace = crossing
+    f = trace.frames
+    changed = np.flatnonzero(np.asarray(f.replanned) | np.asarray(f.fallback))
+    assert changed.size > 0
+    for k in changed:
+        if k == 0:
+            continue
+        old = trajectory.Plan(coeffs=f.plan_coeffs[k - 1], durations=f.plan_durations[k - 1])
+        new = trajectory.Plan(coeffs=f.plan_coeffs[k], durations=f.plan_durations[k])
+        t = f.t[k]
+        a = trajectory.sample(old, jnp.asarray([t - f.plan_t0[k - 1]]))
+        b = trajectory.sample(new, jnp.asarray([t - f.plan_t0[k]]))
+        for x, y in zip(a[:3], b[:3]):
+            np.testing.assert_allclose(np.asarray(y), np.asarray(x), atol=1e-9)
+    # the dense executed motion is continuous too (no jump between consecutive 1 kHz samples)
+    t, q, qd, qdd, _ = trace.executed(1000.0)
+    assert np.abs(np.diff(q, axis=0)).max() < 5e-3
+    assert np.abs(np.diff(qd, axis=0)).max() < 2e-2
+    # and it passes through the recorded frame states
+    k = np.round(np.asarray(f.t) * 1000).astype(int)
+    np.testing.assert_allclose(q[k], np.asarray(f.q), atol=1e-9)
+
+
+def test_replanning_is_triggered_by_the_prediction(crossing, far):
+    (_, trace), (_, trace_far) = crossing, far
+    f, g = trace.frames, trace_far.frames
+    assert int(np.sum(np.asarray(g.triggered))) == 0  # an obstacle 3 m away never triggers
+    assert int(np.sum(np.asarray(g.replanned))) == 0
+    triggered = np.flatnonzero(np.asarray(f.triggered))
+    assert triggered.size > 0
+    # every trigger has a predicted clearance under the margin (or the robot stood still)
+    pred = np.asarray(f.predicted_clearance)[triggered]
+    assert (pred < float(CONFIG.trigger_margin)).all() or np.asarray(f.fallback).any()
+
+
+def test_kf_estimate_tracks_the_true_obstacle(crossing):
+    sc, trace = crossing
+    f = trace.frames
+    p_true = np.asarray(scenarios.obstacle_state(sc, f.t)[0])[:, 0]
+    est = np.asarray(f.estimate)[:, 0]
+    err = np.linalg.norm(est - p_true, axis=-1)
+    assert np.median(err[10:]) < 0.05
+
+
+def test_true_clearance_is_the_envelope_distance(robot, crossing):
+    sc, trace = crossing
+    f = trace.frames
+    for k in (0, 20, 40):
+        ref = jaxplan.clearance(robot, f.q[k], scenarios.obstacles_at(sc, f.t[k]))
+        assert float(f.true_clearance[k]) == pytest.approx(float(ref), abs=1e-12)
+
+
+def test_problem_at_rebuilds_the_replan_problem(robot, crossing):
+    sc, trace = crossing
+    f = trace.frames
+    k = int(np.flatnonzero(np.asarray(f.replanned) | np.asarray(f.fallback))[0])
+    problem = realtime.problem_at(trace, sc, CONFIG, k, robot=robot)
+    np.testing.assert_allclose(np.asarray(problem.q0), np.asarray(f.q[k]))
+    if bool(f.replanned[k]):
+        F, V = jaxplan.planner.evaluate(problem, f.chosen_x[k])
+        np.testing.assert_allclose(np.asarray(F), np.asarray(f.chosen_F[k]), rtol=1e-9)
+
+
+def test_bad_config_raises_value_error(crossing):
+    sc, _ = crossing
+    with pytest.raises(ValueError, match="optimizer"):
+        realtime.Config(optimizer="adam")
+    with pytest.raises(ValueError, match="prediction"):
+        realtime.Config(prediction="oracle")
+    with pytest.raises(ValueError, match="num_frames"):
+        realtime.Config(num_frames=0)
+    with pytest.raises(ValueError, match="frame_rate"):
+        realtime.run(jax.random.PRNGKey(0), sc, realtime.Config(frame_rate=15.0))

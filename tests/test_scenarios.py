@@ -1,0 +1,74 @@
+"""Scenarios: the paper's task in its work-object frame, true obstacle paths, random batches."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxplan
+from jaxplan import kinematics, scenarios
+from jaxplan.prediction import motion
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return jaxplan.irb120()
+
+
+def test_paper_task_points_in_the_work_object_frame(robot):
+    sc = scenarios.paper_task(robot=robot)
+    wobj = np.asarray(scenarios.PAPER_WOBJ)
+    for q, p_mm in ((sc.q_start, scenarios.PAPER_START_MM), (sc.q_goal, scenarios.PAPER_GOAL_MM)):
+        T = np.asarray(kinematics.flange(robot, q))
+        np.testing.assert_allclose(T[:3, 3], wobj + np.asarray(p_mm) / 1000.0, atol=1e-9)
+        np.testing.assert_allclose(T[:3, :3], np.asarray(scenarios.TOOL_DOWN), atol=1e-9)
+        assert bool(kinematics.within_limits(robot, q))
+
+
+def test_paper_obstacle_crosses_the_nominal_tool_path(robot):
+    sc = scenarios.paper_task(robot=robot, cross_fraction=0.5)
+    T_nom = scenarios.nominal_duration(robot, sc.q_start, sc.q_goal)
+    q_mid = jaxplan.trajectory.sample(
+        jaxplan.trajectory.through_vias(sc.q_start, jnp.zeros(6), jnp.zeros(6), jnp.zeros((0, 6)),
+                                        sc.q_goal, jnp.array([T_nom])), jnp.array([T_nom / 2]))[0][0]
+    p_tool = np.asarray(kinematics.flange(robot, q_mid))[:3, 3]
+    p_obs, _ = scenarios.obstacle_state(sc, jnp.asarray(T_nom / 2))
+    np.testing.assert_allclose(np.asarray(p_obs[0]), p_tool, atol=1e-9)
+
+
+def test_obstacle_state_interpolation_matches_the_motion_model(robot):
+    """Cubic Hermite interpolation is exact for the constant-acceleration crossing."""
+    ts = jnp.arange(0, 601) * 0.01
+    params = motion.CrossingParams(acc_std=0.3)
+    m = motion.crossing(jax.random.PRNGKey(3), jnp.array([0.4, 0.0, 0.3]), 2.0, ts, params)
+    sc = scenarios.Scenario(q_start=jnp.zeros(6), q_goal=jnp.zeros(6), obstacle_p=m.p[:, None],
+                            obstacle_v=m.v[:, None], obstacle_radius=jnp.array([0.05]),
+                            obstacle_mask=jnp.array([True]), camera=jaxplan.prediction.camera.kinect(),
+                            truth_dt=0.01)
+    t = jnp.array([0.003, 1.2345, 4.9999, 5.5])
+    dense = motion.crossing(jax.random.PRNGKey(3), jnp.array([0.4, 0.0, 0.3]), 2.0, t, params)
+    p, v = scenarios.obstacle_state(sc, t)
+    np.testing.assert_allclose(np.asarray(p[:, 0]), np.asarray(dense.p), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(v[:, 0]), np.asarray(dense.v), atol=1e-10)
+
+
+def test_random_batch_is_reproducible_and_sane(robot):
+    b1 = scenarios.sample(jax.random.PRNGKey(0), 3, max_obstacles=2, duration=4.0, robot=robot)
+    b2 = scenarios.sample(jax.random.PRNGKey(0), 3, max_obstacles=2, duration=4.0, robot=robot)
+    assert b1.q_start.shape == (3, 6) and b1.obstacle_p.shape == (3, 401, 2, 3)
+    np.testing.assert_array_equal(np.asarray(b1.obstacle_p), np.asarray(b2.obstacle_p))
+    assert np.asarray(b1.obstacle_mask)[:, 0].all()  # at least one obstacle each
+    for q in (b1.q_start, b1.q_goal):
+        assert (np.asarray(jaxplan.envelope.self_clearance(robot, q)) > 0).all()
+        assert np.asarray(kinematics.within_limits(robot, q)).all()
+    one = scenarios.index(b1, 1)
+    assert one.q_start.shape == (6,)
+
+
+def test_bad_input_raises_value_error(robot):
+    with pytest.raises(ValueError, match="obstacle_radius"):
+        scenarios.paper_task(obstacle_radius=0.0, robot=robot)
+    with pytest.raises(ValueError, match="cross_fraction"):
+        scenarios.paper_task(cross_fraction=1.5, robot=robot)
+    with pytest.raises(ValueError, match="n and max_obstacles"):
+        scenarios.sample(jax.random.PRNGKey(0), 0)
