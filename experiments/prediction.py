@@ -365,8 +365,9 @@ def _figure(path, ts, truth, zs, preds, arima_pred, frames_sub, steps, name, hor
                         label="ARIMA")
             ax.set_ylabel(f"{lab} (m)")
             if ax_i == 0:
-                ahead = "1 frame" if k == 0 else f"{horizon:g} s"
-                ax.set_title(f"{name}: {ahead} ahead (plotted at the predicted time)")
+                ax.set_title("1 frame ahead" if k == 0 else f"{horizon:g} s ahead")
+    fig.suptitle(f"{name}: truth, camera frames and predictions, each plotted at the time it "
+                 "predicts")
     axes[0, 0].legend(loc="best", fontsize=7)
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")

@@ -125,9 +125,9 @@ def test_lstm_windows_vmap_and_float32():
     np.testing.assert_array_equal(w[7], zs[3:8])
     params = _random_params(jax.random.key(1), CFG)
     batch = jax.jit(jax.vmap(lambda z: lstm.apply(params, CFG, z)))(lstm.windows(zs, 8))
+    one = jax.jit(lambda z: lstm.apply(params, CFG, z))
     for t in (0, 5, 11):
-        np.testing.assert_allclose(batch[t], lstm.apply(params, CFG, lstm.windows(zs, 8)[t]),
-                                   rtol=1e-12)
+        np.testing.assert_allclose(batch[t], one(lstm.windows(zs, 8)[t]), rtol=1e-12)
     p32 = lstm.init_params(jax.random.key(2), CFG, jnp.float32)
     assert lstm.apply(p32, CFG, zs[:8].astype(jnp.float32)).dtype == jnp.float32
 
@@ -137,7 +137,7 @@ def test_lstm_train_is_seeded_learns_and_roundtrips(tmp_path):
     v = jnp.linspace(-0.5, 0.5, 16)
     truth = 0.4 + v[:, None, None] * t[None, :, None] * jnp.array([1.0, -0.5, 0.2])
     zs = truth + 0.002 * jax.random.normal(jax.random.key(5), truth.shape)
-    kw = dict(steps=120, batch=32, lr=1e-2, chunk=60)
+    kw = dict(steps=120, batch=32, lr=1e-2, chunk=40)
     p1, hist1 = lstm.train(jax.random.key(6), CFG, zs, truth, **kw)
     p2, hist2 = lstm.train(jax.random.key(6), CFG, zs, truth, **kw)
     np.testing.assert_array_equal(p1.W_h, p2.W_h)

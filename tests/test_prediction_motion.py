@@ -64,13 +64,11 @@ def test_piecewise_ca_velocity_continuous_acceleration_jumps():
 def test_reproducible_and_vmappable(name):
     keys = jax.random.split(jax.random.key(4), 3)
     ts = TS[:200]
-    batch = jax.jit(jax.vmap(lambda k: motion.sample(name, k, ts)))(keys)
-    one = jax.jit(lambda k: motion.sample(name, k, ts))
-    for i in range(3):
-        np.testing.assert_allclose(batch.p[i], one(keys[i]).p, rtol=1e-12, atol=1e-14)
-    np.testing.assert_array_equal(one(keys[0]).p, one(keys[0]).p)
-    eager = motion.sample(name, keys[1], ts)
-    np.testing.assert_allclose(eager.p, batch.p[1], rtol=1e-12, atol=1e-14)
+    fast = jax.jit(jax.vmap(lambda k: motion.sample(name, k, ts)))
+    batch = fast(keys)
+    np.testing.assert_allclose(batch.p[1], motion.sample(name, keys[1], ts).p, rtol=1e-12,
+                               atol=1e-14)  # eager single == jit(vmap) batch
+    np.testing.assert_array_equal(fast(keys).p, batch.p)  # same key, same numbers
     assert np.abs(batch.p[0] - batch.p[1]).max() > 1e-3
 
 
@@ -93,13 +91,12 @@ def test_vmap_over_params_and_float32():
        model=st.sampled_from(["line", "piecewise_ca", "min_jerk_reach", "random_smooth"]))
 def test_crossing_passes_through_point(px, py, pz, t_cross, seed, model):
     point = jnp.array([px, py, pz])
-    ts = jnp.concatenate([jnp.linspace(0.0, 10.0, 31), jnp.array([t_cross])])
+    h = 1e-5
+    ts = jnp.concatenate([jnp.linspace(0.0, 10.0, 31), jnp.array([t_cross - h, t_cross + h,
+                                                                   t_cross])])
     m = _crossing(model)(jax.random.key(seed), point, t_cross, ts)
     np.testing.assert_allclose(m.p[-1], point, atol=1e-12)
-    h = 1e-5
-    mm = _crossing(model)(jax.random.key(seed), point, t_cross,
-                          jnp.array([t_cross - h, t_cross + h]))
-    np.testing.assert_allclose((mm.p[1] - mm.p[0]) / (2 * h), m.v[-1], atol=1e-4)
+    np.testing.assert_allclose((m.p[-2] - m.p[-3]) / (2 * h), m.v[-1], atol=1e-4)
     if model == "line":
         assert 0.2 - 1e-9 <= np.linalg.norm(m.v[-1]) <= 0.8 + 1e-9
 

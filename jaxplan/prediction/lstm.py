@@ -22,6 +22,7 @@ plus the static config).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from pathlib import Path
 from typing import Callable
@@ -169,16 +170,40 @@ def train(key: jax.Array, config: LSTMConfig, zs: jax.Array, truth: jax.Array, *
                          f"{lr}")
     zs, truth = jnp.asarray(zs, jnp.float32), jnp.asarray(truth, jnp.float32)
     n_traj, n_t, _ = zs.shape
-    W, hz = config.window, jnp.asarray(config.horizons)
     t_hi = n_t - max(config.horizons)
+    W = config.window
     if t_hi <= 0:
         raise ValueError("train: trajectories are shorter than the longest horizon")
     k_init, k_data = jax.random.split(key)
     params = init_params(k_init, config)
-    sched = optax.cosine_decay_schedule(lr, steps, alpha=0.05)
-    opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(sched))
-    state = opt.init(params)
+    state = _optimizer(lr, steps).init(params)
     zpad = jnp.concatenate([jnp.full((n_traj, W - 1, 3), jnp.nan, jnp.float32), zs], 1)
+    history = []
+    keys = jax.random.split(k_data, steps)
+    for s in range(0, steps, chunk):
+        ks = keys[s:s + chunk]
+        if ks.shape[0] < chunk:  # keep one compiled shape: pad the last chunk's keys
+            ks = jnp.concatenate([ks, keys[:chunk - ks.shape[0]]])
+        params, state, losses = _run_chunk(params, state, ks, zpad, truth, config=config,
+                                           batch=batch, lr=lr, steps=steps)
+        history.append(float(jnp.mean(losses)))
+        if log:
+            log(f"lstm train step {min(s + chunk, steps)}/{steps} loss {history[-1]:.4f}")
+    return params, history
+
+
+def _optimizer(lr: float, steps: int) -> optax.GradientTransformation:
+    sched = optax.cosine_decay_schedule(lr, steps, alpha=0.05)
+    return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(sched))
+
+
+@functools.partial(jax.jit, static_argnames=("config", "batch", "lr", "steps"))
+def _run_chunk(params, state, keys, zpad, truth, *, config, batch, lr, steps):
+    """A chunk of Adam steps (module-level jit: a second ``train`` call does not recompile)."""
+    opt = _optimizer(lr, steps)
+    W, hz = config.window, jnp.asarray(config.horizons)
+    n_traj = zpad.shape[0]
+    t_hi = truth.shape[1] - max(config.horizons)
 
     def one_step(carry, k):
         params, state = carry
@@ -191,22 +216,8 @@ def train(key: jax.Array, config: LSTMConfig, zs: jax.Array, truth: jax.Array, *
         upd, state = opt.update(g, state, params)
         return (optax.apply_updates(params, upd), state), loss
 
-    @jax.jit
-    def run_chunk(params, state, keys):
-        (params, state), losses = lax.scan(one_step, (params, state), keys)
-        return params, state, losses
-
-    history = []
-    keys = jax.random.split(k_data, steps)
-    for s in range(0, steps, chunk):
-        ks = keys[s:s + chunk]
-        if ks.shape[0] < chunk:  # keep one compiled shape: pad the last chunk's keys
-            ks = jnp.concatenate([ks, keys[:chunk - ks.shape[0]]])
-        params, state, losses = run_chunk(params, state, ks)
-        history.append(float(jnp.mean(losses)))
-        if log:
-            log(f"lstm train step {min(s + chunk, steps)}/{steps} loss {history[-1]:.4f}")
-    return params, history
+    (params, state), losses = lax.scan(one_step, (params, state), keys)
+    return params, state, losses
 
 
 def save(path: str | Path, params: LSTMParams, config: LSTMConfig, info: dict | None = None
