@@ -43,7 +43,9 @@ def run(args) -> int:
     P, A = args.num_particles, args.archive_size
     prob = moo.uf(1, dtype=dt)
     keys = jax.random.split(jax.random.key(0), args.seeds)
-    out = {"config": vars(args) | {"out": str(args.out)}, "ours": {}}
+    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
+              if not k.startswith("_") and not callable(v)}
+    out = {"config": config, "ours": {}}
     for name in ("r2smmopso", "nsga2"):
         mod = getattr(moo, name)
         iters = study.iterations_for_budget(name, args.evaluations, P, A)

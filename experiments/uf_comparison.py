@@ -145,8 +145,7 @@ def _report(args, config, data, tag) -> None:
         f"{config['num_particles']} particles / population, archive {config['archive_size']}, "
         f"{config['seeds']} seeds, n = 30. Not the CEC 2009 protocol's 300,000 (use `--full`). "
         "Our algorithms run in float32 as one vmapped batch; pymoo in float64, one run after another. "
-        "The MMOPSO family evaluates particles + valid archive members per iteration, so its runs "
-        "may stop a little under the budget (used evaluations in the JSON).", "",
+        "Evaluations actually used (total over all runs) are in the wall-time table below.", "",
         "HV (higher is better) with PlatEMO's normalisation (reference 1.1 x true front nadir), exact "
         "via `moocore`; mean +- std over seeds. Best mean in bold. The last column compares "
         "R2SMMOPSO with pymoo's NSGA-II by a Wilcoxon rank-sum test at 5 %: + better, - worse, = no "

@@ -52,7 +52,7 @@ def test_run_reproducible_and_archive_consistent(mod):
     if mod in (mopso, nsga2):
         assert ev[-1] == 8 + 4 * 8
     else:
-        assert 8 + 4 * 9 <= ev[-1] <= 8 + 4 * (8 + 6)
+        assert ev[-1] == 8 + 4 * (8 + 6)
     st3, _ = _run(mod)(jax.random.key(1), PROB, mod.Params())
     assert not np.array_equal(np.asarray(st3.archive.x), np.asarray(st1.archive.x))
 

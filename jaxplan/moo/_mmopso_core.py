@@ -12,6 +12,9 @@ One iteration (PlatEMO's MMOPSO main loop):
 3. archive update with the particles (``select``).
 4. evolutionary search on the archive: member ``i`` is paired with a random member of the
    better half of the (sorted) archive, one SBX child + polynomial mutation each; archive update.
+   One child per archive *slot*: an empty slot's first parent is a random member (PlatEMO makes
+   one child per member; with fixed shapes we compute all slots anyway, so we use them). Every
+   iteration therefore costs exactly ``P + A`` evaluations, and budgets match other algorithms.
 
 Left out from PlatEMO: the initial ``Classification`` step that re-draws random solutions for
 empty sub-regions (it only re-initialises; we start from the random/warm-start swarm).
@@ -145,15 +148,18 @@ def step(key, state: State, problem: Problem, select: Select, *, W, inertia, c_l
     size = A.valid.shape[0]
     n_valid = jnp.sum(A.valid)
     half = jnp.maximum((n_valid + 1) // 2, 1)
-    u = jax.random.uniform(keys[9], (size,), dt)
+    k_mate, k_fill = jax.random.split(keys[9])
+    u = jax.random.uniform(k_mate, (size,), dt)
     mate = jnp.minimum(jnp.floor(u * half).astype(jnp.int32), half - 1)
-    child = ga_half(keys[10], A.x, A.x[mate], lo, hi, eta_c, p_c, eta_m, p_m)
+    first = jnp.where(A.valid, jnp.arange(size), random_member(k_fill, A.valid, (size,)))
+    child = ga_half(keys[10], A.x[first], A.x[mate], lo, hi, eta_c, p_c, eta_m, p_m)
     Fc, Vc = evaluate(problem, child)
-    ideal = _common.update_ideal(ideal, Fc, Vc, A.valid)
+    all_ = jnp.ones((size,), bool)
+    ideal = _common.update_ideal(ideal, Fc, Vc, all_)
     k_sel2 = jax.random.fold_in(keys[8], 1)
-    A = select(k_sel2, concat(A, Archive(child, Fc, Vc, A.valid)), _common.ideal_used(ideal, A))
+    A = select(k_sel2, concat(A, Archive(child, Fc, Vc, all_)), _common.ideal_used(ideal, A))
 
     new = State(x=x_new, velocity=vel, f=F, violation=V, archive=A, ideal=ideal,
                 iteration=state.iteration + 1, num_iterations=state.num_iterations,
-                evaluations=state.evaluations + P + n_valid.astype(jnp.int32))
+                evaluations=state.evaluations + P + size)
     return new, _common.trace_row(new, W, inertia)

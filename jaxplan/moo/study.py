@@ -27,8 +27,8 @@ def iterations_for_budget(algorithm: str, evaluations: int, num_particles: int,
                           archive_size: int) -> int:
     """Iterations that keep every run within ``evaluations`` (init counts ``num_particles``).
 
-    The MMOPSO family evaluates ``num_particles`` + (valid archive members <= ``archive_size``)
-    per iteration; we budget for a full archive, so its runs may end a little under budget.
+    The MMOPSO family evaluates ``num_particles + archive_size`` per iteration, the others
+    ``num_particles``.
     """
     per_iter = num_particles + (archive_size if algorithm in ("r2smmopso", "mmopso") else 0)
     iters = (int(evaluations) - num_particles) // per_iter
