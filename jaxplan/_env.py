@@ -4,7 +4,8 @@ MJX inverse dynamics on the CPU is ~100x slower with XLA's CPU fusion emitters o
 section 6), so jaxplan adds ``--xla_cpu_use_fusion_emitters=false`` to ``XLA_FLAGS`` unless the
 user already set that flag or opted out with ``JAXPLAN_KEEP_XLA_FLAGS=1``. The flag only takes
 effect if it is set before JAX initialises its CPU backend; importing jaxplan before any JAX
-computation runs is enough.
+computation runs is enough. jaxlib 0.11 no longer has the flag (and XLA aborts on unknown
+flags), so it is only added for jaxlib < 0.11.
 
 MJX prints "Failed to import warp" to stdout when it is imported without the optional warp
 backend; :func:`import_mjx` swallows that so CLI output stays clean.
@@ -13,15 +14,29 @@ backend; :func:`import_mjx` swallows that so CLI output stays clean.
 from __future__ import annotations
 
 import contextlib
+import importlib.metadata
 import io
 import os
 
 _FLAG = "--xla_cpu_use_fusion_emitters"
 
 
+def _jaxlib_knows_flag() -> bool:
+    """The flag exists in jaxlib 0.7-0.10; XLA aborts on unknown flags, and 0.11 dropped it."""
+    try:
+        version = importlib.metadata.version("jaxlib")
+    except importlib.metadata.PackageNotFoundError:
+        return False
+    parts = []
+    for piece in version.split(".")[:2]:
+        digits = "".join(ch for ch in piece if ch.isdigit())
+        parts.append(int(digits or 0))
+    return tuple(parts) < (0, 11)
+
+
 def configure_xla_flags() -> None:
-    """Append the CPU fusion-emitter flag to ``XLA_FLAGS`` (idempotent)."""
-    if os.environ.get("JAXPLAN_KEEP_XLA_FLAGS") == "1":
+    """Append the CPU fusion-emitter flag to ``XLA_FLAGS`` (idempotent; only where jaxlib has it)."""
+    if os.environ.get("JAXPLAN_KEEP_XLA_FLAGS") == "1" or not _jaxlib_knows_flag():
         return
     flags = os.environ.get("XLA_FLAGS", "")
     if _FLAG not in flags:

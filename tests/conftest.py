@@ -1,14 +1,13 @@
 """Test setup: float64 and the MJX CPU flag before JAX starts.
 
 Reference comparisons run in float64 (``jax_enable_x64``); float32 tests pass float32 inputs
-explicitly and check the dtype is kept.
+explicitly and check the dtype is kept. ``jaxplan._env`` adds the XLA CPU flag where the
+installed jaxlib knows it.
 """
 
-import os
+from jaxplan import _env
 
-os.environ.setdefault("XLA_FLAGS", "")
-if "--xla_cpu_use_fusion_emitters" not in os.environ["XLA_FLAGS"]:
-    os.environ["XLA_FLAGS"] += " --xla_cpu_use_fusion_emitters=false"
+_env.configure_xla_flags()
 
 import jax  # noqa: E402
 
