@@ -31,7 +31,7 @@ from jaxplan.trajectory import Plan, sample_normalised
 Array = jax.Array
 
 DEFAULT_ENERGY_NODES = 8  # inverse-dynamics nodes per segment (errors: experiments/bench_evaluate.py)
-DEFAULT_ENERGY_FINE = 128  # sub-intervals per segment on which |power| is resolved
+DEFAULT_ENERGY_FINE = 32  # sub-intervals per segment on which |power| is resolved (even)
 
 
 def total_time(plan: Plan) -> Array:
@@ -68,16 +68,22 @@ def _lagrange_matrix(num_nodes: int, num_fine: int) -> np.ndarray:
     return L
 
 
-def _abs_trapezoid(p: Array, h) -> Array:
-    """Integral of |p| for p piecewise linear between samples (spacing h), zero crossings exact.
+def _abs_integral(p: Array, h) -> Array:
+    """Integral of |p| from samples ``p (..., m+1)`` at spacing h (m even) -> ``(...)``.
 
-    ``p (..., m+1)`` -> ``(...)``. On a sub-interval with a sign change the area of the two
-    triangles is ``h (a^2 + b^2) / (2 (|a| + |b|))``.
+    Pairs of sub-intervals on which p keeps its sign use Simpson's rule (error O(h^4)); a pair
+    where p changes sign is integrated as piecewise linear with its zero crossing exact (on a
+    sub-interval from a to b of opposite signs: ``h (a^2 + b^2) / (2 (|a| + |b|))``).
     """
     a, b = p[..., :-1], p[..., 1:]
     s = jnp.abs(a) + jnp.abs(b)
     cross = h * (a * a + b * b) / (2.0 * jnp.where(s > 0.0, s, 1.0))
-    return jnp.sum(jnp.where(a * b >= 0.0, 0.5 * h * s, cross), axis=-1)
+    linear = jnp.where(a * b >= 0.0, 0.5 * h * s, cross)  # (..., m)
+    linear_pairs = linear[..., 0::2] + linear[..., 1::2]
+    p0, p1, p2 = p[..., 0:-1:2], p[..., 1::2], p[..., 2::2]
+    same = (p0 * p1 >= 0.0) & (p1 * p2 >= 0.0) & (p0 * p2 >= 0.0)
+    simpson = h / 3.0 * jnp.abs(p0 + 4.0 * p1 + p2)
+    return jnp.sum(jnp.where(same, simpson, linear_pairs), axis=-1)
 
 
 def power_at(robot: Robot, plan: Plan, s, *, per_joint: bool = False) -> tuple[Array, Array]:
@@ -107,9 +113,10 @@ def energy(robot: Robot, plan: Plan, num_nodes: int = DEFAULT_ENERGY_NODES, *,
 
     - ``"interp"`` (default): tau from MJX at the n Gauss-Legendre nodes of each segment, its
       degree n-1 interpolant (spectrally accurate: tau is smooth) evaluated on ``num_fine + 1``
-      uniform points, times the exact quintic qd there; ``|P|`` is then integrated exactly for a
-      piecewise-linear P, zero crossings included. The dynamics cost is that of n nodes; the fine
-      grid costs a small matrix product. About 1e-4 relative error at n = 8, m = 128.
+      uniform points, times the exact quintic qd there; ``|P|`` is then integrated by Simpson's
+      rule where P keeps its sign and as piecewise linear with the zero crossing exact where it
+      does not (:func:`_abs_integral`). The dynamics cost is that of n nodes; the fine grid
+      costs a small matrix product.
     - ``"gauss"``: ``E = sum_k T_k sum_i w_i |P(s_i T_k)|``, plain Gauss-Legendre.
 
     Args:
@@ -118,7 +125,7 @@ def energy(robot: Robot, plan: Plan, num_nodes: int = DEFAULT_ENERGY_NODES, *,
         num_nodes: Gauss-Legendre (inverse-dynamics) nodes per segment (static).
         per_joint: use ``sum_j |tau_j qd_j|`` instead of ``|tau . qd|``.
         method: ``"interp"`` or ``"gauss"`` (static).
-        num_fine: sub-intervals per segment of the ``"interp"`` method (static).
+        num_fine: sub-intervals per segment of the ``"interp"`` method (static, even).
 
     Returns:
         ``()`` energy (J).
@@ -129,6 +136,8 @@ def energy(robot: Robot, plan: Plan, num_nodes: int = DEFAULT_ENERGY_NODES, *,
         return jnp.sum(plan.durations * (P @ jnp.asarray(w, dtype=P.dtype)))
     if method != "interp":
         raise ValueError(f"energy method must be 'interp' or 'gauss', got {method!r}")
+    if num_fine < 2 or num_fine % 2:
+        raise ValueError(f"num_fine must be an even integer >= 2, got {num_fine}")
     _, (q, qd, qdd, _) = sample_normalised(plan, s)
     tau = dynamics.inverse_dynamics(robot, q, qd, qdd)  # (K, n, J)
     L = jnp.asarray(_lagrange_matrix(num_nodes, num_fine), dtype=tau.dtype)
@@ -136,9 +145,9 @@ def energy(robot: Robot, plan: Plan, num_nodes: int = DEFAULT_ENERGY_NODES, *,
     _, (_, qd_fine, _, _) = sample_normalised(plan, jnp.linspace(0.0, 1.0, num_fine + 1))
     p = tau_fine * qd_fine  # (K, m+1, J)
     if per_joint:
-        per_seg = jnp.sum(_abs_trapezoid(jnp.moveaxis(p, -1, -2), 1.0 / num_fine), axis=-1)
+        per_seg = jnp.sum(_abs_integral(jnp.moveaxis(p, -1, -2), 1.0 / num_fine), axis=-1)
     else:
-        per_seg = _abs_trapezoid(jnp.sum(p, axis=-1), 1.0 / num_fine)
+        per_seg = _abs_integral(jnp.sum(p, axis=-1), 1.0 / num_fine)
     return jnp.sum(plan.durations * per_seg)
 
 

@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplan import envelope, objectives
+from jaxplan import envelope, geometry, objectives
 from jaxplan import trajectory as tr
 from jaxplan.envelope import Obstacles
 from jaxplan.robot import NUM_JOINTS, Robot
@@ -270,23 +270,42 @@ def decode(problem: ReplanProblem, x) -> tr.Plan:
 def clearance_at(problem: ReplanProblem, q, t) -> tuple[Array, Array]:
     """Clearance of configurations ``q (N, 6)`` at absolute times ``t (N,)`` (m).
 
+    One FK per configuration serves all three checks: envelope capsules against the forecast
+    spheres at time t (``geometry.capsule_sphere``, radii inflated by ``k_sigma * sigma(t)``),
+    against the static obstacles (``geometry.capsule_capsule``) and the self-collision pairs.
+    Equal to :func:`jaxplan.clearance` / :func:`jaxplan.envelope.self_clearance` (tested).
+
     Returns:
-        ``(obstacle clearance (N,), self clearance (N,))``; obstacles' radii inflated by
-        ``k_sigma * sigma(t)``; +inf where there is no obstacle.
+        ``(obstacle clearance (N,), self clearance (N,))``; +inf where there is no obstacle
+        (no self pair).
     """
-    moving = problem.forecast.at(t, problem.params.k_sigma)
-    st = problem.static
-    n = t.shape[0]
-    tile = lambda x: jnp.broadcast_to(x, (n,) + x.shape)  # noqa: E731
-    obs = Obstacles(
-        a=jnp.concatenate([moving.a, tile(st.a).astype(moving.a.dtype)], axis=1),
-        b=jnp.concatenate([moving.b, tile(st.b).astype(moving.b.dtype)], axis=1),
-        radius=jnp.concatenate([moving.radius, tile(st.radius).astype(moving.radius.dtype)], axis=1),
-        mask=jnp.concatenate([moving.mask, tile(st.mask)], axis=1),
-    )
     robot = problem.robot
-    d = jax.vmap(lambda qi, oi: envelope.clearance(robot, qi, oi))(q, obs)
-    return d, envelope.self_clearance(robot, q)
+    a, b, r = envelope.capsules_world(robot, q)  # (N, C, 3), (C,)
+    r = r.astype(a.dtype)
+    moving = problem.forecast.at(t, problem.params.k_sigma)  # fields (N, O, ...)
+    # (N, C, O): every capsule against every forecast sphere at the sample's time
+    cap_sph = jax.vmap(geometry.capsule_sphere, in_axes=(None, None, None, 0, 0))
+    per_cap = jax.vmap(cap_sph, in_axes=(0, 0, 0, None, None))
+    d_mov = jax.vmap(per_cap, in_axes=(0, 0, None, 0, 0))(a, b, r, moving.a.astype(a.dtype), moving.radius.astype(a.dtype))
+    d_mov = jnp.where(moving.mask[:, None, :], d_mov, jnp.inf)
+    st = problem.static
+    cap_cap = jax.vmap(geometry.capsule_capsule, in_axes=(None, None, None, 0, 0, 0))
+    per_cap_st = jax.vmap(cap_cap, in_axes=(0, 0, 0, None, None, None))
+    d_st = jax.vmap(per_cap_st, in_axes=(0, 0, None, None, None, None))(
+        a, b, r, st.a.astype(a.dtype), st.b.astype(a.dtype), st.radius.astype(a.dtype))
+    d_st = jnp.where(st.mask[None, None, :], d_st, jnp.inf)
+    d_obs = jnp.minimum(jnp.min(d_mov, axis=(-2, -1), initial=jnp.inf),
+                        jnp.min(d_st, axis=(-2, -1), initial=jnp.inf))
+    if robot.self_pairs:
+        i = np.asarray([pr[0] for pr in robot.self_pairs])
+        j = np.asarray([pr[1] for pr in robot.self_pairs])
+        pair = jax.vmap(geometry.capsule_capsule, in_axes=(0, 0, 0, 0, 0, 0))
+        d_self = jax.vmap(pair, in_axes=(0, 0, None, 0, 0, None))(
+            a[:, i], b[:, i], r[i], a[:, j], b[:, j], r[j])
+        d_self = jnp.min(d_self, axis=-1)
+    else:
+        d_self = jnp.full(t.shape, jnp.inf, a.dtype)
+    return d_obs, d_self
 
 
 def evaluate_plan(problem: ReplanProblem, plan: tr.Plan) -> Evaluation:

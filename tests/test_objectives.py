@@ -77,9 +77,12 @@ def test_jerk_rms_float32():
 
 # --- S2: energy ----------------------------------------------------------------------------------
 
-def _mj_dense_energy(plan, n=2000):
+def _mj_dense_energy(plan, n=1000):
     """Dense reference: C mj_inverse at n+1 points per segment, Simpson on |P|."""
     m = mujoco.MjModel.from_xml_string(dynamics.mjcf(ROBOT))
+    # joint-range constraint forces would enter qfrc_inverse when a plan leaves the ranges;
+    # the energy objective is that of the free rigid-body dynamics (limits are constraints)
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
     d = mujoco.MjData(m)
     total = np.zeros(2)
     for t, (q, qd, qdd, _) in _dense_states(plan, n):
@@ -112,11 +115,17 @@ def test_energy_matches_mj_inverse_dense_1e3(energy_fn):
         assert abs(got_gauss - ref_total) <= 5e-3 * ref_total  # plain GL converges, slowly
 
 
-def test_energy_of_a_hold_is_zero_and_batches(energy_fn):
+def test_energy_of_a_hold_is_zero(energy_fn):
     z, q = np.zeros(6), np.array([0.1, 0.3, -0.2, 0.0, 0.5, 0.0])
     hold = tr.through_vias(q, z, z, np.stack([q, q]), q, np.ones(3))
     np.testing.assert_allclose(energy_fn(hold), 0.0, atol=1e-12)
-    plans = [_plan(s) for s in (0, 1)]
-    stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *plans)
-    batched = jax.jit(jax.vmap(lambda p: ob.energy(ROBOT, p)))(stacked)
-    np.testing.assert_allclose(batched, [energy_fn(p)[0] for p in plans], rtol=1e-10)
+    # (vmap of the energy over particles and problems is checked through planner.evaluate)
+
+
+def test_abs_integral_exact_on_piecewise_linear_and_simpson_on_smooth():
+    x = np.linspace(0.0, 1.0, 9)  # m = 8, h = 1/8
+    p = x - 0.3  # one sign change inside a pair: linear with the exact crossing
+    np.testing.assert_allclose(ob._abs_integral(jnp.asarray(p), 1 / 8), 0.3**2 / 2 + 0.7**2 / 2,
+                               rtol=1e-12)
+    c = 2.0 + x**3  # no sign change: Simpson is exact for cubics
+    np.testing.assert_allclose(ob._abs_integral(jnp.asarray(c), 1 / 8), 2.25, rtol=1e-12)

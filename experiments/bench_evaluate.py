@@ -1,0 +1,186 @@
+"""Benchmark planner.evaluate over (particles x problems) and the S2 quadrature error (writes results/bench/evaluate.json).
+
+Throughput: evaluations per second of ``jit(vmap(vmap(evaluate)))`` on the paper's example
+problem (one spherical obstacle; problems differ by a random start offset) for (particles x
+problems) = 64 x 1, 64 x 64, 64 x 1024 by default; compile time apart from run time (median of
+repeats). Split: the same batch timed for the clearance part alone (decode, samples, FK,
+envelope distances to obstacles and self-collision), the energy part alone (decode, MJX inverse
+dynamics at the Gauss-Legendre nodes, |power| on the fine grid) and the whole evaluation; "rest"
+is the whole minus the two parts (limits, S3, bookkeeping).
+
+Quadrature error: S2 of random plans of the example problem's box at several node counts, both
+methods (``interp``: torques at the nodes interpolated, |power| resolved on a fine grid;
+``gauss``: plain Gauss-Legendre of |power|), against a dense reference: C MuJoCo ``mj_inverse``
+at 2001 points per segment and Simpson's rule.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--particles", type=int, default=64, help="particles per problem (default 64)")
+    p.add_argument("--problems", default="1,64,1024", help="comma-separated problem counts (default 1,64,1024)")
+    p.add_argument("--split-problems", type=int, default=64,
+                   help="problem count at which the time split is measured (default 64)")
+    p.add_argument("--plans", type=int, default=5, help="random plans for the quadrature error (default 5)")
+    p.add_argument("--nodes", default="4,6,8,12,16,32", help="node counts for the quadrature error")
+    p.add_argument("--dense", type=int, default=2000, help="reference sub-intervals per segment (default 2000)")
+    p.add_argument("--float32", action="store_true", help="float32 (default float64)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="results/bench/evaluate.json", help="result JSON")
+
+
+def _progress(msg: str) -> None:
+    print(f"[bench-evaluate] {msg}", file=sys.stderr, flush=True)
+
+
+def _dense_energy(mj, plan, n):
+    """Dense reference of S2 (both variants): mj_inverse at n+1 points per segment, Simpson."""
+    import mujoco
+    import numpy as np
+    from scipy.integrate import simpson
+
+    m, d = mj
+    P = np.polynomial.polynomial
+    total = np.zeros(2)
+    for k in range(plan.num_segments):
+        t = np.linspace(0.0, float(plan.durations[k]), n + 1)
+        c = np.asarray(plan.coeffs[k], np.float64)
+        q, qd, qdd = (np.stack([P.polyval(t, P.polyder(c[j], o) if o else c[j]) for j in range(6)], 1)
+                      for o in range(3))
+        pw = np.zeros((t.size, 2))
+        for i in range(t.size):
+            d.qpos[:], d.qvel[:], d.qacc[:] = q[i], qd[i], qdd[i]
+            mujoco.mj_inverse(m, d)
+            tau = np.asarray(d.qfrc_inverse)
+            pw[i] = abs(tau @ qd[i]), np.sum(np.abs(tau * qd[i]))
+        total += simpson(pw, x=t, axis=0)
+    return total
+
+
+def run(args: argparse.Namespace) -> int:
+    problem_counts = [int(v) for v in args.problems.split(",") if v.strip()]
+    node_counts = [int(v) for v in args.nodes.split(",") if v.strip()]
+    if args.particles < 1 or not problem_counts or min(problem_counts) < 1:
+        raise ValueError("--particles and --problems must be positive integers")
+    if not node_counts or min(node_counts) < 1:
+        raise ValueError(f"--nodes must be positive integers, got {args.nodes!r}")
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    import jax.numpy as jnp
+    import mujoco
+    import numpy as np
+
+    import jaxplan
+    from experiments._timing import compile_and_time
+    from jaxplan import dynamics, objectives, planner, provenance
+    from jaxplan import trajectory as tr
+
+    robot = jaxplan.irb120()
+    base = planner.example_problem(robot)
+    rng = np.random.default_rng(args.seed)
+    lo, hi = np.asarray(base.lower), np.asarray(base.upper)
+    D = lo.size
+
+    def problems(n):
+        offsets = rng.uniform(-0.05, 0.05, (n, 6))
+        return planner.stack_problems(
+            [planner.make_problem(robot, np.asarray(base.q0) + o, base.qg, forecast=base.forecast,
+                                  t_max=float(hi[-1])) for o in offsets])
+
+    def particles(n_prob):
+        return jnp.asarray(lo + rng.uniform(size=(n_prob, args.particles, D)) * (hi - lo), robot.dtype)
+
+    def batched(fn):
+        return lambda probs, X: jax.vmap(jax.vmap(fn, in_axes=(None, 0)),
+                                         in_axes=(planner.problem_axes(probs), 0))(probs, X)
+
+    def clearance_part(problem, x):
+        plan = planner.decode(problem, x)
+        s = jnp.arange(1, problem.num_samples + 1) / problem.num_samples
+        t, (q, _, _, _) = tr.sample_normalised(plan, s)
+        d_obs, d_self = planner.clearance_at(problem, q.reshape(-1, 6), t.reshape(-1))
+        return jnp.min(d_obs) + jnp.min(d_self)
+
+    def energy_part(problem, x):
+        return objectives.energy(problem.robot, planner.decode(problem, x), problem.num_nodes,
+                                 per_joint=problem.per_joint, num_fine=problem.num_fine)
+
+    throughput = []
+    for n in problem_counts:
+        _progress(f"throughput {args.particles} x {n}")
+        probs, X = problems(n), particles(n)
+        r = compile_and_time(batched(planner.evaluate), probs, X, repeats=3, min_time=0.5)
+        r.update(particles=args.particles, problems=n, evaluations=args.particles * n,
+                 evals_per_s=args.particles * n / r["run_s"], us_per_eval=1e6 * r["run_s"] / (args.particles * n))
+        throughput.append(r)
+        _progress(f"  {r['evals_per_s']:.0f} evaluations/s (compile {r['compile_s']:.1f} s)")
+
+    _progress(f"split at {args.particles} x {args.split_problems}")
+    probs, X = problems(args.split_problems), particles(args.split_problems)
+    split = {}
+    for name, fn in (("total", planner.evaluate), ("clearance", clearance_part), ("energy", energy_part)):
+        split[name] = compile_and_time(batched(fn), probs, X, repeats=3, min_time=0.5)["run_s"]
+    split["rest"] = max(split["total"] - split["clearance"] - split["energy"], 0.0)
+    split_frac = {k: split[k] / split["total"] for k in ("clearance", "energy", "rest")}
+    _progress("  " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in split_frac.items()))
+
+    _progress(f"quadrature error on {args.plans} plans")
+    m = mujoco.MjModel.from_xml_string(dynamics.mjcf(robot))
+    # free rigid-body dynamics: no joint-range constraint forces in qfrc_inverse (random plans
+    # leave the ranges; the MJX dynamics model has no limit constraints)
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    mj = (m, mujoco.MjData(m))
+    xs = lo + rng.uniform(size=(args.plans, D)) * (hi - lo)
+    plans = [planner.decode(base, jnp.asarray(x, robot.dtype)) for x in xs]
+    refs = np.array([_dense_energy(mj, p, args.dense) for p in plans])  # (plans, 2)
+    stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *plans)
+    quad = []
+    for method in ("interp", "gauss"):
+        for n in node_counts:
+            for per_joint in (False, True):
+                f = jax.jit(jax.vmap(lambda p, n=n, method=method, pj=per_joint: objectives.energy(
+                    robot, p, n, per_joint=pj, method=method, num_fine=base.num_fine)))
+                e = np.asarray(f(stacked))
+                rel = np.abs(e - refs[:, int(per_joint)]) / refs[:, int(per_joint)]
+                quad.append({"method": method, "nodes": n, "per_joint": per_joint,
+                             "num_fine": base.num_fine if method == "interp" else None,
+                             "max_rel_error": float(rel.max()), "median_rel_error": float(np.median(rel))})
+        _progress(f"  {method} done")
+
+    config = {"particles": args.particles, "problems": problem_counts, "split_problems": args.split_problems,
+              "plans": args.plans, "nodes": node_counts, "dense": args.dense, "float32": args.float32,
+              "problem": {"num_segments": base.num_segments, "num_samples": base.num_samples,
+                          "num_nodes": base.num_nodes, "num_fine": base.num_fine,
+                          "obstacles": int(base.forecast.num), "capsules": robot.num_capsules,
+                          "self_pairs": len(robot.self_pairs), "decision_vars": D}}
+    out = {"meta": provenance.metadata(config, args.seed), "throughput": throughput,
+           "split_s": split, "split_fraction": split_frac, "quadrature": quad,
+           "reference_energy_J": refs.tolist()}
+    provenance.write_json(args.out, out)
+
+    print(f"| particles x problems | evaluations/s | us/evaluation | compile (s) |")
+    print("|---|---|---|---|")
+    for r in throughput:
+        print(f"| {r['particles']} x {r['problems']} | {r['evals_per_s']:,.0f} | {r['us_per_eval']:.1f} | {r['compile_s']:.1f} |")
+    print()
+    print(f"time split at {args.particles} x {args.split_problems}: " + ", ".join(
+        f"{k} {100 * v:.0f} %" for k, v in split_frac.items()))
+    print()
+    print("| S2 method | nodes/segment | max rel. error (|tau.qd|) | max rel. error (per joint) |")
+    print("|---|---|---|---|")
+    for i in range(0, len(quad), 2):
+        a, b = quad[i], quad[i + 1]
+        print(f"| {a['method']} | {a['nodes']} | {a['max_rel_error']:.1e} | {b['max_rel_error']:.1e} |")
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    from jaxplan.cli import main
+
+    sys.exit(main(["bench-evaluate", *sys.argv[1:]]))
