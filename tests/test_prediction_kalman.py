@@ -17,6 +17,8 @@ from jaxplan.prediction import (
     kf_track,
     kf_update,
     process_noise,
+    track_init,
+    track_step,
     transition,
 )
 
@@ -121,6 +123,12 @@ def test_kf_track_starts_at_first_valid_frame():
     np.testing.assert_allclose(xs[7], x0, rtol=0, atol=0)
     np.testing.assert_allclose(xs[8:], xs_ref, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(Ps[8:], Ps_ref, rtol=1e-10, atol=1e-16)
+    step = jax.jit(track_step)  # the per-frame API gives the same numbers
+    state = track_init()
+    for k in range(12):
+        state = step(m, state, jnp.asarray(zs[k]))
+    np.testing.assert_allclose(state.x, xs[11], rtol=1e-12, atol=1e-15)
+    assert bool(state.started)
 
 
 def test_forecast_mean_is_closed_form_and_cov_is_repeated_predict():

@@ -4,6 +4,7 @@ Public names (a contract: code outside the repository calls them):
     ca_model, CAModel                  constant-acceleration model (F, Q, H, R)
     kf_predict, kf_update, kf_filter   Kalman filter steps and the scanned filter
     kf_init, kf_track                  start from measurements; track with a start flag
+    track_init, track_step, TrackState one frame of kf_track (for a real-time lax.scan)
     forecast, forecast_state           mean and covariance on an arbitrary time grid
     crossing                           obstacle scenario through a given point at a given time
 Submodules: kalman, motion (ground-truth obstacle motion, crossing sampler), camera (Kinect-like
@@ -15,6 +16,7 @@ This package does not import robot code (DESIGN.md section 4).
 
 from jaxplan.prediction.kalman import (
     CAModel,
+    TrackState,
     ca_model,
     forecast,
     forecast_state,
@@ -24,6 +26,8 @@ from jaxplan.prediction.kalman import (
     kf_track,
     kf_update,
     process_noise,
+    track_init,
+    track_step,
     transition,
 )
 from jaxplan.prediction import camera, motion  # noqa: E402

@@ -34,6 +34,7 @@ constructor :func:`ca_model` raises ``ValueError``.
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -50,6 +51,9 @@ __all__ = [
     "kf_filter",
     "kf_init",
     "kf_track",
+    "TrackState",
+    "track_init",
+    "track_step",
     "forecast",
     "forecast_state",
 ]
@@ -285,13 +289,54 @@ def kf_init(model: CAModel, z: jax.Array, *, vel_std=1.0, acc_std=5.0,
     return x0, P0
 
 
+class TrackState(NamedTuple):
+    """Per-obstacle tracker state: ``x`` (9,), ``P`` (9, 9) (NaN before the start), ``started``."""
+
+    x: jax.Array
+    P: jax.Array
+    started: jax.Array
+
+
+def track_init(dtype=None) -> TrackState:
+    """A tracker that has seen nothing yet (NaN state, ``started`` False)."""
+    dtype = dtype or jnp.result_type(float)
+    return TrackState(jnp.full((3 * _DIM,), jnp.nan, dtype),
+                      jnp.full((3 * _DIM, 3 * _DIM), jnp.nan, dtype), jnp.asarray(False))
+
+
+def track_step(model: CAModel, state: TrackState, z: jax.Array, R: jax.Array | None = None, *,
+               vel_std=1.0, acc_std=5.0) -> TrackState:
+    """One camera frame of :func:`kf_track` (for a real-time loop's ``lax.scan``).
+
+    Not started and ``z`` valid: start with :func:`kf_init`. Started: predict, then update
+    (NaN ``z`` = predict only). Not started and ``z`` NaN: stay unstarted (NaN state).
+
+    Args:
+        model: the model. state: :class:`TrackState` after the previous frame.
+        z: this frame's measurement (3,) (m), NaN if missed. R: optional covariance (3, 3).
+        vel_std, acc_std: prior stds of :func:`kf_init`.
+    """
+    R = model.R if R is None else R
+    x, P, started = state
+    valid = jnp.all(jnp.isfinite(z))
+    x_new, P_new = kf_init(model, jnp.where(valid, z, 0.0), vel_std=vel_std, acc_std=acc_std,
+                           R=R)
+    x_run, P_run = kf_predict(model, jnp.where(started, x, 0.0), jnp.where(started, P, 0.0))
+    x_run, P_run = kf_update(model, x_run, P_run, z, R)
+    start_now = valid & ~started
+    nan = jnp.nan
+    x = jnp.where(started, x_run, jnp.where(start_now, x_new, nan))
+    P = jnp.where(started, P_run, jnp.where(start_now, P_new, nan))
+    return TrackState(x.astype(state.x.dtype), P.astype(state.P.dtype), started | valid)
+
+
 def kf_track(model: CAModel, zs: jax.Array, Rs: jax.Array | None = None, *, vel_std=1.0,
              acc_std=5.0) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Track an obstacle from its measurements alone: start at the first valid frame, then filter.
 
     Frames before the first finite measurement have no estimate (NaN); the first finite one
     starts the filter with :func:`kf_init`; after that each frame is predict + update (NaN =
-    predict only).
+    predict only). A ``lax.scan`` of :func:`track_step`.
 
     Args:
         model: the model. zs: measurements (T, 3) (m), NaN rows = missed frames.
@@ -306,26 +351,12 @@ def kf_track(model: CAModel, zs: jax.Array, Rs: jax.Array | None = None, *, vel_
     _check_sequence(zs, "kf_track")
     if Rs is None:
         Rs = jnp.broadcast_to(model.R, (zs.shape[0], _DIM, _DIM))
-    dtype = jnp.result_type(zs, Rs)
-    nan_x = jnp.full((3 * _DIM,), jnp.nan, dtype)
-    nan_P = jnp.full((3 * _DIM, 3 * _DIM), jnp.nan, dtype)
 
-    def step(carry, inp):
-        x, P, started = carry
-        z, R = inp
-        valid = jnp.all(jnp.isfinite(z))
-        z_safe = jnp.where(valid, z, 0.0)
-        x_new, P_new = kf_init(model, z_safe, vel_std=vel_std, acc_std=acc_std, R=R)
-        x_run, P_run = kf_predict(model, jnp.where(started, x, 0.0), jnp.where(started, P, 0.0))
-        x_run, P_run = kf_update(model, x_run, P_run, z, R)
-        start_now = valid & ~started
-        x = jnp.where(started, x_run, jnp.where(start_now, x_new, nan_x))
-        P = jnp.where(started, P_run, jnp.where(start_now, P_new, nan_P))
-        started = started | valid
-        return (x, P, started), (x, P, started)
+    def step(state, inp):
+        state = track_step(model, state, *inp, vel_std=vel_std, acc_std=acc_std)
+        return state, state
 
-    init = (nan_x, nan_P, jnp.asarray(False))
-    _, (xs, Ps, started) = lax.scan(step, init, (zs, Rs))
+    _, (xs, Ps, started) = lax.scan(step, track_init(jnp.result_type(zs, Rs)), (zs, Rs))
     return xs, Ps, started
 
 
