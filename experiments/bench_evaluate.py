@@ -8,8 +8,8 @@ envelope distances to obstacles and self-collision), the energy part alone (deco
 dynamics at the Gauss-Legendre nodes, |power| on the fine grid) and the whole evaluation; "rest"
 is the whole minus the two parts (limits, S3, bookkeeping).
 
-Quadrature error: S2 of random plans of the example problem's box at several node counts, both
-methods (``interp``: torques at the nodes interpolated, |power| resolved on a fine grid;
+Quadrature error: S2 of random plans of the example problem (uniform in the box, and moderate
+plans near the straight line with limit-derived durations) at several node counts, both methods (``interp``: torques at the nodes interpolated, |power| resolved on a fine grid;
 ``gauss``: plain Gauss-Legendre of |power|), against a dense reference: C MuJoCo ``mj_inverse``
 at 2001 points per segment and Simpson's rule.
 """
@@ -129,28 +129,44 @@ def run(args: argparse.Namespace) -> int:
     split_frac = {k: split[k] / split["total"] for k in ("clearance", "energy", "rest")}
     _progress("  " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in split_frac.items()))
 
-    _progress(f"quadrature error on {args.plans} plans")
+    _progress(f"quadrature error on 2 x {args.plans} plans")
     m = mujoco.MjModel.from_xml_string(dynamics.mjcf(robot))
     # free rigid-body dynamics: no joint-range constraint forces in qfrc_inverse (random plans
     # leave the ranges; the MJX dynamics model has no limit constraints)
     m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
     mj = (m, mujoco.MjData(m))
-    xs = lo + rng.uniform(size=(args.plans, D)) * (hi - lo)
-    plans = [planner.decode(base, jnp.asarray(x, robot.dtype)) for x in xs]
-    refs = np.array([_dense_energy(mj, p, args.dense) for p in plans])  # (plans, 2)
-    stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *plans)
+    # "box": x uniform in the box (an optimiser's first swarm: wild, far outside the limits);
+    # "moderate": vias = the straight line's + N(0, 0.3 rad), durations = U(1.2, 2.5) x the
+    # limit-derived rest-to-rest time (plans an optimiser converges to)
+    x_line = planner.straight_line_x(base, safety=1.0)
+    sets = {
+        "box": lo + rng.uniform(size=(args.plans, D)) * (hi - lo),
+        "moderate": np.clip(np.concatenate([
+            x_line[None, :12] + rng.normal(0.0, 0.3, (args.plans, 12)),
+            x_line[None, 12:] * rng.uniform(1.2, 2.5, (args.plans, 3))], axis=1), lo, hi),
+    }
     quad = []
-    for method in ("interp", "gauss"):
-        for n in node_counts:
-            for per_joint in (False, True):
-                f = jax.jit(jax.vmap(lambda p, n=n, method=method, pj=per_joint: objectives.energy(
-                    robot, p, n, per_joint=pj, method=method, num_fine=base.num_fine)))
-                e = np.asarray(f(stacked))
-                rel = np.abs(e - refs[:, int(per_joint)]) / refs[:, int(per_joint)]
-                quad.append({"method": method, "nodes": n, "per_joint": per_joint,
-                             "num_fine": base.num_fine if method == "interp" else None,
-                             "max_rel_error": float(rel.max()), "median_rel_error": float(np.median(rel))})
-        _progress(f"  {method} done")
+    refs_out = {}
+    for set_name, xs in sets.items():
+        plans = [planner.decode(base, jnp.asarray(x, robot.dtype)) for x in xs]
+        refs = np.array([_dense_energy(mj, p, args.dense) for p in plans])  # (plans, 2)
+        refs_out[set_name] = refs.tolist()
+        stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *plans)
+        cases = [("interp", n, base.num_fine) for n in node_counts]
+        cases += [("interp", base.num_nodes, f) for f in (8, 16, 64, 128) if f != base.num_fine]
+        cases += [("gauss", n, None) for n in node_counts]
+        for method, n, fine in cases:
+            f = jax.jit(jax.vmap(lambda p, n=n, method=method, fine=fine: jnp.stack([
+                objectives.energy(robot, p, n, per_joint=pj, method=method,
+                                  num_fine=fine or objectives.DEFAULT_ENERGY_FINE)
+                for pj in (False, True)], axis=-1)))
+            e = np.asarray(f(stacked))  # (plans, 2)
+            rel = np.abs(e - refs) / refs
+            quad.append({"plans": set_name, "method": method, "nodes": n, "num_fine": fine,
+                         "max_rel_error": float(rel[:, 0].max()),
+                         "median_rel_error": float(np.median(rel[:, 0])),
+                         "max_rel_error_per_joint": float(rel[:, 1].max())})
+        _progress(f"  {set_name} done")
 
     config = {"particles": args.particles, "problems": problem_counts, "split_problems": args.split_problems,
               "plans": args.plans, "nodes": node_counts, "dense": args.dense, "float32": args.float32,
@@ -160,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
                           "self_pairs": len(robot.self_pairs), "decision_vars": D}}
     out = {"meta": provenance.metadata(config, args.seed), "throughput": throughput,
            "split_s": split, "split_fraction": split_frac, "quadrature": quad,
-           "reference_energy_J": refs.tolist()}
+           "reference_energy_J": refs_out}
     provenance.write_json(args.out, out)
 
     print(f"| particles x problems | evaluations/s | us/evaluation | compile (s) |")
@@ -171,11 +187,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"time split at {args.particles} x {args.split_problems}: " + ", ".join(
         f"{k} {100 * v:.0f} %" for k, v in split_frac.items()))
     print()
-    print("| S2 method | nodes/segment | max rel. error (|tau.qd|) | max rel. error (per joint) |")
-    print("|---|---|---|---|")
-    for i in range(0, len(quad), 2):
-        a, b = quad[i], quad[i + 1]
-        print(f"| {a['method']} | {a['nodes']} | {a['max_rel_error']:.1e} | {b['max_rel_error']:.1e} |")
+    print("| plans | S2 method | nodes/segment | fine sub-intervals | max rel. error | median | max rel. error (per joint) |")
+    print("|---|---|---|---|---|---|---|")
+    for q in quad:
+        print(f"| {q['plans']} | {q['method']} | {q['nodes']} | {q['num_fine'] or '-'} | {q['max_rel_error']:.1e} "
+              f"| {q['median_rel_error']:.1e} | {q['max_rel_error_per_joint']:.1e} |")
     print(f"\nwrote {args.out}")
     return 0
 
