@@ -292,13 +292,14 @@ _SEED_DIRECTIONS = (
 
 
 def seed_candidates(problem: planner.ReplanProblem, limit_scale=1.0,
-                    lifts=(0.25, 0.5), safety=(1.3, 2.0)) -> Array:
+                    lifts=(0.3, 0.7), safety=(1.3, 2.0)) -> Array:
     """Structured starting points for the swarm (traced): detours around the straight path.
 
     Vias on the straight joint-space line from the current configuration to the goal, unmoved
     or displaced by ``lift`` rad along each of :data:`_SEED_DIRECTIONS`; each segment's
     duration ``safety`` times its rest-to-rest time within the limits (at least the box's
-    lower bound). ``(1 + 4 len(lifts)) len(safety)`` rows, clipped into the box. Random particles
+    lower bound). ``(1 + 4 len(lifts)) len(safety)`` detour rows plus two wait-then-go rows (the first via at the
+    current configuration, held for half or all of the longest segment), clipped into the box. Random particles
     alone rarely start feasible in a 15-dimensional box; these give the swarm feasible or
     nearly feasible plans to improve on (MMOPSO itself is unchanged).
     """
@@ -320,6 +321,14 @@ def seed_candidates(problem: planner.ReplanProblem, limit_scale=1.0,
     for f in safety:
         T = jnp.maximum(f * t_rr, lo[-K:] * 1.5)
         rows.append(jnp.concatenate([vias.reshape(vias.shape[0], -1), T], axis=-1))
+    # Wait, then go: the first via at the current configuration, its segment as long as the box
+    # allows (the obstacle may pass), then the straight path.
+    if K > 1:
+        wait_vias = jnp.concatenate([q0[None], q0 + (jnp.arange(1, K - 1) / (K - 1)).astype(dtype)[:, None] * (qg - q0)])
+        t_go = tr.rest_to_rest_time(problem.robot, qg - q0, limit_scale)
+        for wait in (0.5, 1.0):
+            T = jnp.concatenate([wait * hi[-K:-K + 1], jnp.full((K - 1,), 1.3 * t_go / (K - 1), dtype)])
+            rows.append(jnp.concatenate([wait_vias.reshape(-1), T])[None])
     return jnp.clip(jnp.concatenate(rows), lo, hi)
 
 

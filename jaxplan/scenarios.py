@@ -185,14 +185,16 @@ def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, kind: str = "rea
       from ``seed``) reaches into the path, dwells 0.5 s, and withdraws -- it enters from
       outside the robot's envelope and leaves again;
     * ``kind="line"``: a straight, nearly horizontal pass at ``speed`` (m/s, a (lo, hi) range)
-      in a random direction from ``seed``.
+      in a random direction from ``seed``;
+    * ``kind="drop"``: an object lowered vertically at the mean of ``speed`` through the path
+      point, coming to rest on the floor.
 
     Raises:
         ValueError: for a non-positive radius, duration or truth_dt, cross_fraction outside
             (0, 1), or an unknown kind.
     """
-    if kind not in ("reach", "line"):
-        raise ValueError(f"kind must be 'reach' or 'line', got {kind!r}")
+    if kind not in ("reach", "line", "drop"):
+        raise ValueError(f"kind must be 'reach', 'line' or 'drop', got {kind!r}")
     if not obstacle_radius > 0:
         raise ValueError(f"obstacle_radius must be > 0 (m), got {obstacle_radius}")
     if not (duration > 0 and truth_dt > 0):
@@ -215,6 +217,14 @@ def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, kind: str = "rea
         c, s_ = np.cos(angle), np.sin(angle)
         out = np.array([c * radial[0] - s_ * radial[1], s_ * radial[0] + c * radial[1], 0.0])
         m = reach(point, t_cross, ts, start=np.asarray(point) + reach_from * out)
+    elif kind == "drop":
+        v = float(np.mean(speed))
+        tau = ts - t_cross
+        z_floor = obstacle_radius
+        zp = jnp.maximum(point[2] - v * tau, z_floor)
+        pos = jnp.stack([jnp.full_like(ts, point[0]), jnp.full_like(ts, point[1]), zp], axis=-1)
+        vel = jnp.stack([jnp.zeros_like(ts), jnp.zeros_like(ts), jnp.where(zp > z_floor, -v, 0.0)], axis=-1)
+        m = motion.Motion(pos, vel, jnp.zeros_like(vel))
     else:
         params = motion.CrossingParams(speed=speed, vertical=0.1, acc_std=0.0)
         m = motion.crossing(key, point, t_cross, ts, params)
