@@ -152,8 +152,12 @@ def _report(args, config, results, folder, tag, chunks) -> None:
     summary["wins"] = wins
     gm = {c: np.array([results[c][k]["hv"].mean() for k in ks]) for c in results}
     best = np.max(np.stack(list(gm.values())), axis=0)
-    safe = np.where(best > 0, best, 1.0)
-    rel = {c: float(np.mean(np.where(best > 0, v / safe, 1.0))) for c, v in gm.items()}
+    # functions where even the best config has HV < 0.01 (nothing reaches the front's box) are
+    # noise for a ratio: leave them out of the relative score
+    scored = best >= 0.01
+    safe = np.where(scored, best, 1.0)
+    rel = {c: float(np.mean((v / safe)[scored])) for c, v in gm.items()}
+    summary["relative_hv_functions"] = [k for k, s_ in zip(ks, scored) if s_]
     for c, v in gm.items():
         summary["grid"][str(list(c))] = {"hv_mean_per_uf": v.tolist(), "mean_relative_hv": rel[c]}
     best_cfg = max(rel, key=rel.get)
@@ -177,7 +181,7 @@ def _report(args, config, results, folder, tag, chunks) -> None:
             for i in range(len(GRID_B)):
                 for j in range(len(GRID_A)):
                     ax.text(j, i, f"{H[i, j]:.3f}", ha="center", va="center", color="w", fontsize=8)
-        fig.colorbar(im, ax=axs, label="mean HV / best HV per UF")
+        fig.colorbar(im, ax=axs, label="mean HV / best HV per UF (UF with best HV >= 0.01)")
         fig.suptitle(f"R2SMMOPSO eq. (17) grid, {config['evaluations']} evals, {config['seeds']} seeds")
         provenance.savefig(fig, folder / f"heatmap_{tag}.png")
         plt.close(fig)
@@ -222,8 +226,10 @@ def _report(args, config, results, folder, tag, chunks) -> None:
            " - NOT the most; at this budget another group wins more functions than the paper's."))
     grid_lines = ["", f"## Grid over (a, b, c): {len(GRID_A)} x {len(GRID_B)} x {len(GRID_C)}", "",
               f"![heatmap](abc_study/heatmap_{tag}.png)", "",
-              "Cell value: mean over UF1-UF10 of (mean HV of the config / best mean HV of any config "
-              "on that function); 1 = best on every function.", "",
+              "Cell value: mean over the functions of (mean HV of the config / best mean HV of any "
+              "config on that function); 1 = best on every function. Functions where the best mean HV "
+              "is below 0.01 are left out (ratios of near-zero HVs are noise): scored here: "
+              + ", ".join(f"UF{k}" for k in summary["relative_hv_functions"]) + ".", "",
               "| a \\ b, c | " + " | ".join(f"b={b:g}, c={c:g}" for c in GRID_C for b in GRID_B) + " |",
               "|---|" + "---|" * (len(GRID_B) * len(GRID_C))]
     for a in GRID_A:

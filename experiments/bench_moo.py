@@ -18,7 +18,7 @@ from pathlib import Path
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/bench/moo.json"))
     parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--evaluations", type=int, default=10_000)
+    parser.add_argument("--evaluations", type=int, default=5_000)
     parser.add_argument("--num-particles", type=int, default=50)
     parser.add_argument("--archive-size", type=int, default=50)
     parser.add_argument("--repeats", type=int, default=2)
