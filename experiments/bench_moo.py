@@ -2,7 +2,7 @@
 
 Ours: one jitted call vmapped over the seeds (compile timed apart, then the best of --repeats
 runs). pymoo: the same number of NSGA-II runs one after another, same budget and population,
-objective = the same UF1 (jitted JAX, float64). Prints and writes results/bench/moo.json with
+objective = the same UF1 (jitted JAX in JAX's default float: float32 unless --float64). Prints and writes results/bench/moo.json with
 wall times, evaluations/s and the ratio pymoo time / our time, all from this one run. Timings on
 a shared machine are inflated; regenerate on a quiet one.
 """

@@ -5,8 +5,8 @@ shared CPU cores), the same final-set size
 (50 particles / population, archive 50) and the same 20 seeds. Our four run as one jitted,
 vmapped batch per objective count (functions x seeds; float32); pymoo's NSGA-II (pop 50, its
 default SBX eta 15 / p 0.9 and PM eta 20, duplicate elimination on) runs the 200 runs one after
-another on the host, its objective being the same UF functions (jitted JAX, float64, checked
-against pygmo). HV uses PlatEMO's normalisation (reference 1.1 x the true front's nadir), IGD is
+another on the host, its objective being the same UF functions (jitted JAX in JAX's default float:
+float32 unless JAX_ENABLE_X64=1; checked against pygmo), handed to pymoo as float64 arrays. HV uses PlatEMO's normalisation (reference 1.1 x the true front's nadir), IGD is
 against 10,000 true-front points. Per-algorithm JSON under results/uf_comparison/ is reused if
 present (resume); --full runs the CEC 2009 budget (300,000 evaluations, 100 / 100).
 """
@@ -56,7 +56,7 @@ def pymoo_nsga2_runs(k: int, seeds, evaluations: int, pop: int):
             super().__init__(n_var=len(lo), n_obj=p.num_objectives, xl=lo, xu=hi)
 
         def _evaluate(self, x, out, *args, **kwargs):
-            out["F"] = np.asarray(f(jnp.asarray(x, jnp.float64)))
+            out["F"] = np.asarray(f(jnp.asarray(x, p.lower.dtype)), np.float64)
 
     f(jnp.asarray(np.tile(lo, (pop, 1))))  # compile the objective outside the timing
     hv, ig, ev = [], [], []
@@ -73,6 +73,7 @@ def pymoo_nsga2_runs(k: int, seeds, evaluations: int, pop: int):
 def run(args) -> int:
     import jaxplan  # noqa: F401  (XLA flags before jax)
     import jax
+    import jax.numpy as jnp
 
     from jaxplan import moo, provenance
     from jaxplan.moo import study
@@ -86,7 +87,8 @@ def run(args) -> int:
     tag = f"e{args.evaluations}_p{P}_a{A}_s{args.seeds}"
     folder = args.out / "uf_comparison"
     config = {"evaluations": args.evaluations, "num_particles": P, "archive_size": A,
-              "seeds": args.seeds, "dtype_ours": "float32", "dtype_pymoo": "float64"}
+              "seeds": args.seeds, "dtype_ours": "float32",
+              "dtype_pymoo_objective": str(jnp.result_type(float))}
     data = {}
     for alg in args.algorithms:
         path = folder / f"{alg}_{tag}.json"
@@ -144,7 +146,8 @@ def _report(args, config, data, tag) -> None:
         f"**Budget used**: at most {config['evaluations']:,} evaluations per run, "
         f"{config['num_particles']} particles / population, archive {config['archive_size']}, "
         f"{config['seeds']} seeds, n = 30. Not the CEC 2009 protocol's 300,000 (use `--full`). "
-        "Our algorithms run in float32 as one vmapped batch; pymoo in float64, one run after another. "
+        "Our algorithms run in float32 as one vmapped batch; pymoo one run after another, its objective "
+        f"the same jitted JAX UF functions in {config['dtype_pymoo_objective']}. "
         "Evaluations actually used (total over all runs) are in the wall-time table below.", "",
         "HV (higher is better) with PlatEMO's normalisation (reference 1.1 x true front nadir), exact "
         "via `moocore`; mean +- std over seeds. Best mean in bold. The last column compares "
