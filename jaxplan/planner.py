@@ -253,8 +253,11 @@ def bounds(problem: ReplanProblem) -> tuple[Array, Array]:
     return problem.lower, problem.upper
 
 
+MIN_DURATION = 1e-3  # s: floor on decoded durations (quintic coefficients divide by T^5)
+
+
 def decode(problem: ReplanProblem, x) -> tr.Plan:
-    """The plan of decision vector ``x (D,)`` (clipped into the box first).
+    """The plan of decision vector ``x (D,)`` (clipped into the box first, durations >= 1 ms).
 
     Returns:
         A :class:`jaxplan.trajectory.Plan` from the problem's current state through the K-1
@@ -263,7 +266,7 @@ def decode(problem: ReplanProblem, x) -> tr.Plan:
     x = jnp.clip(jnp.asarray(x), problem.lower, problem.upper)
     K = problem.num_segments
     vias = x[: NUM_JOINTS * (K - 1)].reshape(K - 1, NUM_JOINTS)
-    durations = jnp.maximum(x[NUM_JOINTS * (K - 1):], jnp.finfo(x.dtype).tiny ** 0.25)
+    durations = jnp.maximum(x[NUM_JOINTS * (K - 1):], MIN_DURATION)  # only if lower < t_min
     return tr.through_vias(problem.q0, problem.qd0, problem.qdd0, vias, problem.qg, durations)
 
 
@@ -320,7 +323,8 @@ def evaluate_plan(problem: ReplanProblem, plan: tr.Plan) -> Evaluation:
                            num_fine=problem.num_fine)
     s3 = objectives.jerk_rms(plan)
 
-    fine = jnp.linspace(0.0, 1.0, problem.num_fine + 1)[1:]
+    # s = 0 included: the jerk of a quintic peaks at its ends and jumps at every via.
+    fine = jnp.linspace(0.0, 1.0, problem.num_fine + 1)
     _, states = tr.sample_normalised(plan, fine)
     lim = tr.limit_violations(robot, *states, scale=p.limit_scale)
 
