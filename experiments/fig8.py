@@ -56,8 +56,9 @@ def run(args) -> int:
     t_end = m["S1_arrival_s"] if m["arrived"] else float(t[-1])
     out = Path(args.out)
     cmd = command_line("fig8", args)
-    title = (f"paper_task seed {args.seed}: KF + R2SMMOPSO, {m['replans']} re-plan(s), "
-             f"arrival {t_end:.2f} s, within limits: {m['within_limits']}")
+    title = (f"paper_task seed {args.seed}: KF + R2SMMOPSO, {m['replans']} re-plan(s), {m['fallbacks']} fallback(s), "
+             + (f"arrival {t_end:.2f} s" if m["arrived"] else f"not at the goal by {t_end:.2f} s")
+             + f", within limits: {m['within_limits']}, MuJoCo contact samples: {m['mujoco_contacts']}")
     plots.fig8(t, q, qd, qdd, qddd, robot, out / "fig8.png", title=title)
     plots.fig5(trace, sc, out / "fig5.png", robot=robot)
     max_abs = {name: np.abs(x).max(axis=0).tolist() for name, x in

@@ -37,8 +37,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from experiments import plots  # noqa: E402
-from experiments.table3 import (add_loop_arguments, command_line, config_dict, enable_compile_cache,  # noqa: E402
-                                fmt, log, loop_config, mean_std, mission_metrics, read_chunk)
+from experiments.table3 import (add_loop_arguments, chunk_provenance, command_line, config_dict,  # noqa: E402
+                                enable_compile_cache, fmt, log, loop_config, mean_std, mission_metrics, read_chunk)
 from jaxplan import provenance, realtime, scenarios  # noqa: E402
 from jaxplan.robot import irb120  # noqa: E402
 
@@ -122,7 +122,7 @@ def run(args) -> int:
                 chunk = _run_seed(s, cfg, args, robot)
                 chunk["includes_compile"] = first_call
                 first_call = False
-                chunk["provenance"] = provenance.metadata(cfg_d, s)
+                chunk["provenance"] = chunk_provenance(cfg_d, s)
                 provenance.write_json(path, chunk)
                 m = chunk["mission"]
                 log("fig9", f"{name} seed {s}: {chunk['run_wall_s']:.0f} s, replans {m['replans']}, "
@@ -138,14 +138,15 @@ def run(args) -> int:
             if chunk is None and not args.report_only:
                 log("fig9", f"{name} seed {s}: run_timed (compiles the frame step) ...")
                 chunk = _timed(s, cfg, robot)
-                chunk["provenance"] = provenance.metadata(cfg_d, s)
+                chunk["provenance"] = chunk_provenance(cfg_d, s)
                 provenance.write_json(path, chunk)
                 log("fig9", f"{name} seed {s}: latency median {chunk['median_ms']:.1f} ms, p95 {chunk['p95_ms']:.1f} ms")
             if chunk is not None:
                 results[name]["timed"].append(chunk)
     results = {n: results[n] for n in STRATEGIES if n in results}  # canonical order for tables/plots
     summary = summarise(results, seeds)
-    cmd = command_line("fig9", args)
+    args_all = argparse.Namespace(**(vars(args) | {"strategies": ",".join(results)}))
+    cmd = command_line("fig9", args_all)
     provenance.write_json(out / "results.json", {"summary": summary, "command": cmd,
                                                  "provenance": provenance.metadata({"strategies": names, "args": vars(args)
                                                                                     | {"_run": None}}, args.seed0)})
@@ -236,12 +237,15 @@ def markdown(summary: dict, cmd: str, results: dict) -> str:
                  f"| {fmt(s['min_true_clearance_m'][0] * 1e3, s['min_true_clearance_m'][1] * 1e3, 0)} "
                  f"| {fmt(s['mujoco_min_distance_m'][0] * 1e3, s['mujoco_min_distance_m'][1] * 1e3, 0)} "
                  f"| {fmt(*s['replans'][:2], 1)} | {fmt(*s['fallbacks'][:2], 1)} | {lat} |")
-    L += ["", "Latency: per-frame wall time of `jaxplan.realtime.run_timed` (the jitted frame step driven from "
-          "Python, compile excluded) on seed(s) " + ", ".join(
-              f"{n}: {s['latency_seeds']}" for n, s in summary["strategies"].items()) +
-          "; median over all frames (most frames only check the plan), p95 catches the re-plan frames. "
-          "Timings were taken on a shared 2-core CPU under load from other jobs: they are inflated and only "
-          "comparable with each other roughly; regenerate on a quiet machine before quoting them.", ""]
+    timed = {n: s["latency_seeds"] for n, s in summary["strategies"].items() if s["latency_seeds"]}
+    L += ["", "Latency: the median / p95 column is the per-frame wall time of `jaxplan.realtime.run_timed` "
+          "(the jitted frame step driven from Python, compile excluded) on seed(s) "
+          + (", ".join(f"{n}: {v}" for n, v in timed.items()) if timed else "none (n/a: not run)")
+          + "; the median is over all frames (most frames only check the plan), p95 catches the re-plan frames. "
+          "`ms_per_frame` in results.json / the figure is the wall time of the whole jitted run divided by its "
+          "frames (a mean; the first run of each strategy in a process, which compiles, is left out). "
+          "Timings were taken on a shared 2-core CPU under heavy load from other jobs: they are inflated and "
+          "only roughly comparable with each other; regenerate on a quiet machine before quoting them.", ""]
     L += ["## Does the prediction matter? (KF vs static, both R2SMMOPSO)", ""]
     cases = summary["prediction_cases"]
     if cases:

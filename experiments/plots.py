@@ -143,56 +143,75 @@ def fig5(trace, scenario: Scenario, path, *, robot: Robot | None = None, before_
     inst[int(np.argmin(np.abs(np.asarray(inst) - frame_t[k_close])))] = frame_t[k_close]
     idx = sorted({int(np.argmin(np.abs(t - ti))) for ti in inst})
 
-    fig = plt.figure(figsize=(9, 7.5))
-    ax = fig.add_subplot(projection="3d")
-    if before_plan is not None:
-        tb = np.arange(0.0, float(before_plan.duration) + 0.5 / rate_hz, 1.0 / rate_hz)
-        qb = np.asarray(tr.sample(before_plan, jnp.asarray(tb, robot.dtype))[0])
-        tool_b = _flange_path(robot, qb)
-        ax.plot(*tool_b.T, "--", color="0.45", lw=1.8, label="original (nominal) tool path")
-    sc = ax.scatter(*tool.T, c=t, cmap="viridis", s=3, label="executed (re-planned) tool path")
-    ev = np.flatnonzero(np.asarray(f.replanned) | np.asarray(f.fallback))
-    if ev.size:
-        t_ev = frame_t[ev]
-        t_ev = t_ev[t_ev <= t_end]
-        j_ev = np.clip(np.searchsorted(t, t_ev), 0, len(t) - 1)
-        ax.scatter(*tool[j_ev].T, marker="x", color="red", s=40, label=f"re-plans ({ev.size})")
-    for o in range(len(radii)):
-        if mask[o]:
-            ax.plot(*p_obs[:, o].T, ":", color="crimson", lw=1.5,
-                    label="obstacle true path" if o == 0 else None)
-
+    fig = plt.figure(figsize=(15, 7))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    top = fig.add_subplot(1, 2, 2)
     cmap = plt.get_cmap("viridis")
+    # the arm first (transparent), the paths on top
     for j in idx:
         colour = cmap(t[j] / max(t_end, 1e-9))
         a, b, r = (np.asarray(x, float) for x in envelope.capsules_world(robot, jnp.asarray(q[j], robot.dtype)))
         for c in range(a.shape[0]):
             X, Y, Z = _capsule_mesh(a[c], b[c], r[c])
-            ax.plot_surface(X, Y, Z, color=colour, alpha=0.25, linewidth=0, shade=True)
+            ax.plot_surface(X, Y, Z, color=colour, alpha=0.12, linewidth=0, shade=True)
+            top.plot([a[c, 0], b[c, 0]], [a[c, 1], b[c, 1]], color=colour, alpha=0.25,  # width schematic
+                     lw=2 * r[c] * 300, solid_capstyle="round")
         for o in range(len(radii)):
             if mask[o]:
                 X, Y, Z = _sphere_mesh(p_obs[j, o], radii[o])
-                ax.plot_surface(X, Y, Z, color="crimson", alpha=0.35, linewidth=0)
-                ax.text(*(p_obs[j, o] + [0, 0, radii[o] + 0.02]), f"t={t[j]:.2f}s", fontsize=7)
+                ax.plot_surface(X, Y, Z, color="crimson", alpha=0.3, linewidth=0)
+                top.add_patch(plt.Circle(p_obs[j, o, :2], radii[o], color=colour, alpha=0.35, lw=0))
+                top.annotate(f"{t[j]:.2f} s", p_obs[j, o, :2], fontsize=7, ha="center")
+    if before_plan is not None:
+        tb = np.arange(0.0, float(before_plan.duration) + 0.5 / rate_hz, 1.0 / rate_hz)
+        qb = np.asarray(tr.sample(before_plan, jnp.asarray(tb, robot.dtype))[0])
+        tool_b = _flange_path(robot, qb)
+        for a_ in (ax, top):
+            a_.plot(*(tool_b.T if a_ is ax else tool_b[:, :2].T), "--", color="black", lw=2,
+                    label="original (nominal) tool path")
+    sc = ax.scatter(*tool.T, c=t, cmap="viridis", s=4, label="executed (re-planned) tool path")
+    top.scatter(*tool[:, :2].T, c=t, cmap="viridis", s=4, label="executed (re-planned) tool path")
+    rp = np.flatnonzero(np.asarray(f.replanned))
+    fb = np.flatnonzero(np.asarray(f.fallback))
+    for sel, marker, colour, what in ((rp, "x", "red", "re-plans"), (fb, "+", "orange", "fallback stops")):
+        if sel.size:
+            t_ev = frame_t[sel]
+            t_ev = t_ev[t_ev <= t_end]
+            j_ev = np.clip(np.searchsorted(t, t_ev), 0, len(t) - 1)
+            ax.scatter(*tool[j_ev].T, marker=marker, color=colour, s=40, label=f"{what} ({sel.size})")
+            top.scatter(*tool[j_ev, :2].T, marker=marker, color=colour, s=40, label=f"{what} ({sel.size})")
+    for o in range(len(radii)):
+        if mask[o]:
+            ax.plot(*p_obs[:, o].T, ":", color="crimson", lw=1.5, label="obstacle true path" if o == 0 else None)
+            top.plot(*p_obs[:, o, :2].T, ":", color="crimson", lw=1.5, label="obstacle true path" if o == 0 else None)
     # equal aspect over the drawn content
-    pts = [tool, p_obs[:, mask].reshape(-1, 3)]
-    allp = np.concatenate(pts)
+    allp = np.concatenate([tool, p_obs[:, mask].reshape(-1, 3)])
     allp = allp[np.all(np.isfinite(allp), axis=1)]
     lo, hi = allp.min(0), allp.max(0)
     centre, half = 0.5 * (lo + hi), 0.5 * max(float(np.max(hi - lo)), 0.3) + 0.1
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
-    ax.set_zlim(max(centre[2] - half, -0.05), max(centre[2] - half, -0.05) + 2 * half)
+    z0 = max(centre[2] - half, -0.05)
+    ax.set_zlim(z0, z0 + 2 * half)
     ax.set_box_aspect((1, 1, 1))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.1, label="time (s)")
+    top.set_xlim(centre[0] - half, centre[0] + half)
+    top.set_ylim(centre[1] - half, centre[1] + half)
+    top.set_aspect("equal")
+    top.set_xlabel("x (m)")
+    top.set_ylabel("y (m)")
+    top.set_title("top view (base frame); arm and obstacle at the same instants", fontsize=9)
+    top.grid(alpha=0.3)
+    top.legend(loc="best", fontsize=7)
+    fig.colorbar(sc, ax=top, shrink=0.8, label="time (s)")
     if title is None:
-        title = (f"{scenario.name}: {ev.size} re-plan(s), min true clearance "
-                 f"{clear.min() * 1000:.0f} mm, arrival {t_end:.2f} s")
-    ax.set_title(title, fontsize=10)
-    ax.legend(loc="upper left", fontsize=8)
+        end = f"arrival {t_end:.2f} s" if np.isfinite(arrival) else f"not at the goal by {t_end:.2f} s"
+        title = (f"{scenario.name}: {rp.size} re-plan(s), {fb.size} fallback stop(s), min true clearance "
+                 f"{clear.min() * 1000:.0f} mm, {end}")
+    fig.suptitle(title, fontsize=10)
+    ax.legend(loc="upper left", fontsize=7)
     out = provenance.savefig(fig, path)
     plt.close(fig)
     return out

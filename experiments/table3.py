@@ -87,6 +87,26 @@ def enable_compile_cache() -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
+def source_digest() -> str:
+    """SHA-256 (first 16 hex) of the jaxplan sources as imported (the commit may be -dirty)."""
+    import hashlib  # noqa: PLC0415
+
+    root = Path(jaxplan.__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+_SOURCE_DIGEST = source_digest()
+
+
+def chunk_provenance(cfg_d: dict, seed: int) -> dict:
+    """:func:`jaxplan.provenance.metadata` plus the digest of the jaxplan sources imported."""
+    return provenance.metadata(cfg_d, seed) | {"jaxplan_source_sha256_16": _SOURCE_DIGEST}
+
+
 def config_dict(cfg: realtime.Config) -> dict:
     return provenance.to_jsonable(cfg)
 
@@ -162,10 +182,11 @@ def read_chunk(path: Path, cfg_dict: dict) -> dict | None:
 
 
 def command_line(name: str, args) -> str:
-    """The full command that reproduces a result: every option written out."""
+    """The full command that reproduces a result: every option written out (``--report-only``,
+    which only re-reads chunks, is left out: the command shown recomputes what is missing)."""
     parts = [f"jaxplan {name}"]
     for k, v in sorted(vars(args).items()):
-        if k in ("command", "_run") or v is None or v is False:
+        if k in ("command", "_run", "report_only") or v is None or v is False:
             continue
         flag = "--" + k.replace("_", "-")
         parts.append(flag if v is True else f"{flag} {v}" if v != "" else f"{flag} ''")
@@ -272,6 +293,8 @@ def summarise(chunks: list[dict]) -> dict:
         s[part] = {o: mean_std([r[part][o] for r in ok]) for o in OBJ}
     s["improvement_pct"] = {o: mean_std([100 * (r["before"][o] - r["after"][o]) / r["before"][o] for r in ok])
                             for o in OBJ}
+    s["improvement_median_pct"] = {o: float(np.median([100 * (r["before"][o] - r["after"][o]) / r["before"][o]
+                                                       for r in ok])) if ok else float("nan") for o in OBJ}
     s["improvement_of_means_pct"] = {o: 100 * (s["before"][o][0] - s["after"][o][0]) / s["before"][o][0]
                                      for o in OBJ}
     s["paper_improvement_pct"] = {o: 100 * (PAPER["before"][o] - PAPER["after"][o]) / PAPER["before"][o]
@@ -303,11 +326,13 @@ def markdown(s: dict, cmd: str, cfg: dict) -> str:
         f"Command: `{cmd}`", "",
         f"Seeds: {n} (paper_task(seed=s), key PRNGKey(s)); {s['num_used']} runs adopted an optimised plan "
         "and are used below, each at its first frame whose re-plan found a feasible plan (fallback stops "
-        "before it have no optimised plan to compare). Optimiser R2SMMOPSO with {cfg['num_particles']} particles, "
+        f"before it have no optimised plan to compare). Optimiser R2SMMOPSO with {cfg['num_particles']} particles, "
         f"archive {cfg['archive_size']}, {cfg['num_iterations']} iterations per re-plan, "
         f"{cfg['num_segments']} quintic segments, KF forecast {cfg['horizon']} s on {cfg['horizon_points']} "
         f"points, {cfg['num_frames']} frames at {cfg['frame_rate']:.0f} Hz (small sizes: compile time "
-        "dominates on 2 CPU cores). Mean ± std (sample std) over seeds.", "",
+        "dominates on 2 CPU cores; the loop's own defaults are larger). Mean ± std (sample std) over seeds; "
+        "the mission's S1 averages the runs that reached the goal within the run "
+        f"({cfg['num_frames'] / cfg['frame_rate']:.1f} s).", "",
         "## The re-planning problem at the first re-plan", "",
         "| | S1 time (s) | S2 energy (J) | S3 jerk (rad/s³) | paper S1 | paper S2 | paper S3 |",
         "|---|---|---|---|---|---|---|",
@@ -317,6 +342,8 @@ def markdown(s: dict, cmd: str, cfg: dict) -> str:
         f"| {P['after']['S1']} | {P['after']['S2']} | {P['after']['S3']} |",
         f"| improvement per seed (%) | {fmt(*imp['S1'][:2], 1)} | {fmt(*imp['S2'][:2], 1)} | {fmt(*imp['S3'][:2], 1)} "
         f"| {pimp['S1']:.1f} | {pimp['S2']:.1f} | {pimp['S3']:.1f} |",
+        f"| median improvement per seed (%) | {s['improvement_median_pct']['S1']:.1f} | "
+        f"{s['improvement_median_pct']['S2']:.1f} | {s['improvement_median_pct']['S3']:.1f} | | | |",
         f"| improvement of the means (%) | {s['improvement_of_means_pct']['S1']:.1f} | "
         f"{s['improvement_of_means_pct']['S2']:.1f} | {s['improvement_of_means_pct']['S3']:.1f} | | | |",
         "",
@@ -329,7 +356,7 @@ def markdown(s: dict, cmd: str, cfg: dict) -> str:
         "|---|---|---|---|---|---|",
         f"| nominal plan, no avoidance | {fmt(*no['S1'][:2])} | {fmt(*no['S2_mujoco'][:2])} | {fmt(*no['S3'][:2])} "
         f"| {no['contact_runs']} / {n} | {fmt(no['mujoco_min_distance_m'][0] * 1e3, no['mujoco_min_distance_m'][1] * 1e3, 0)} |",
-        f"| closed loop (KF + R2SMMOPSO) | {fmt(*mi['S1_arrival_s'][:2])} | {fmt(*mi['S2_mujoco_energy_J'][:2])} "
+        f"| closed loop (KF + R2SMMOPSO) | {fmt(*mi['S1_arrival_s'][:2])} ({mi['arrived_runs']} / {n} arrived) | {fmt(*mi['S2_mujoco_energy_J'][:2])} "
         f"| {fmt(*mi['S3_executed_jerk_rms'][:2])} | {mi['contact_runs']} / {n} "
         f"| {fmt(mi['mujoco_min_distance_m'][0] * 1e3, mi['mujoco_min_distance_m'][1] * 1e3, 0)} |",
         "",
@@ -341,6 +368,17 @@ def markdown(s: dict, cmd: str, cfg: dict) -> str:
         f"min true clearance (frame rate, envelope) {fmt(mi['min_true_clearance_m'][0] * 1e3, mi['min_true_clearance_m'][1] * 1e3, 0)} mm.",
         "",
     ]
+    problems = []
+    if mi["contact_runs"]:
+        problems.append(f"MuJoCo found robot-obstacle contacts in {mi['contact_runs']} of {n} runs")
+    if mi["within_limits_runs"] < n:
+        problems.append(f"{n - mi['within_limits_runs']} of {n} runs left the Table 1/2 limits somewhere (1 kHz check)")
+    if mi["arrived_runs"] < n:
+        problems.append(f"{n - mi['arrived_runs']} of {n} runs did not reach the goal within the run")
+    if problems:
+        lines += ["**Not yet met (at these optimiser sizes and this version of the loop):** " + "; ".join(problems)
+                  + ". Issue 6 asks for zero contacts and every sample within the limits over 20 seeds; these rows "
+                  "are reported as measured, not tuned.", ""]
     return "\n".join(lines) + "\n"
 
 
@@ -371,6 +409,24 @@ the paper:
 """
 
 
+def per_seed_markdown(chunks: list[dict]) -> str:
+    L = ["## Per seed", "",
+         "| seed | first re-plan (s) | before S1 / S2 / S3 | after S1 / S2 / S3 | reference feasible | "
+         "re-plans | fallbacks | arrived | MuJoCo contact samples | MuJoCo min distance (mm) |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for c in chunks:
+        t3, m = c.get("table3"), c["mission"]
+        if t3:
+            b = " / ".join(f"{t3['before'][o]:.2f}" for o in OBJ)
+            a = " / ".join(f"{t3['after'][o]:.2f}" for o in OBJ)
+            first, feas = f"{t3['t']:.2f}", str(t3["before_feasible"])
+        else:
+            b = a = first = feas = "-"
+        L.append(f"| {c['seed']} | {first} | {b} | {a} | {feas} | {m['replans']} | {m['fallbacks']} | "
+                 f"{m['arrived']} | {m['mujoco_contacts']} | {m['mujoco_min_distance_m'] * 1e3:.0f} |")
+    return "\n".join(L) + "\n\n"
+
+
 def run(args) -> int:
     enable_compile_cache()
     cfg = loop_config(args)
@@ -386,7 +442,7 @@ def run(args) -> int:
                 continue
             t0 = time.perf_counter()
             chunk = seed_chunk(s, cfg, args)
-            chunk["provenance"] = provenance.metadata(cfg_d, s)
+            chunk["provenance"] = chunk_provenance(cfg_d, s)
             provenance.write_json(path, chunk)
             t3 = chunk["table3"]
             log("table3", f"seed {s} ({i + 1}/{len(seeds)}) {time.perf_counter() - t0:.0f} s: replans "
@@ -402,7 +458,7 @@ def run(args) -> int:
     provenance.write_json(out / "summary.json", {"summary": summary, "paper": PAPER, "command": cmd,
                                                  "provenance": provenance.metadata(cfg_d, args.seed0)})
     if args.md:
-        provenance.write_text(args.md, markdown(summary, cmd, cfg_d) + WHY)
+        provenance.write_text(args.md, markdown(summary, cmd, cfg_d) + WHY + "\n" + per_seed_markdown(chunks))
     b, a, imp = summary["before"], summary["after"], summary["improvement_pct"]
     print(f"Table 3 over {summary['num_used']} seeds (mean ± std):")
     for o in OBJ:
