@@ -30,7 +30,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dense", type=int, default=2000, help="reference sub-intervals per segment (default 2000)")
     p.add_argument("--float32", action="store_true", help="float32 (default float64)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--chunk", type=int, default=1,
+                   help="problems per lax.map step of the chunked variant (default 1)")
     p.add_argument("--out", default="results/bench/evaluate.json", help="result JSON")
+    p.add_argument("--force", action="store_true",
+                   help="recompute every part (default: keep parts of an existing --out whose config matches)")
 
 
 def _progress(msg: str) -> None:
@@ -72,12 +76,11 @@ def run(args: argparse.Namespace) -> int:
 
     jax.config.update("jax_enable_x64", not args.float32)
     import jax.numpy as jnp
-    import mujoco
     import numpy as np
 
     import jaxplan
     from experiments._timing import compile_and_time
-    from jaxplan import dynamics, objectives, planner, provenance
+    from jaxplan import objectives, planner, provenance
     from jaxplan import trajectory as tr
 
     robot = jaxplan.irb120()
@@ -110,25 +113,79 @@ def run(args: argparse.Namespace) -> int:
         return objectives.energy(problem.robot, planner.decode(problem, x), problem.num_nodes,
                                  per_joint=problem.per_joint, num_fine=problem.num_fine)
 
-    throughput = []
-    for n in problem_counts:
-        _progress(f"throughput {args.particles} x {n}")
-        probs, X = problems(n), particles(n)
-        r = compile_and_time(batched(planner.evaluate), probs, X, repeats=3, min_time=0.5)
-        r.update(particles=args.particles, problems=n, evaluations=args.particles * n,
-                 evals_per_s=args.particles * n / r["run_s"], us_per_eval=1e6 * r["run_s"] / (args.particles * n))
-        throughput.append(r)
-        _progress(f"  {r['evals_per_s']:.0f} evaluations/s (compile {r['compile_s']:.1f} s)")
+    previous = None if args.force else provenance.read_json(args.out)
 
-    _progress(f"split at {args.particles} x {args.split_problems}")
-    probs, X = problems(args.split_problems), particles(args.split_problems)
-    split = {}
-    for name, fn in (("total", planner.evaluate), ("clearance", clearance_part), ("energy", energy_part)):
-        split[name] = compile_and_time(batched(fn), probs, X, repeats=3, min_time=0.5)["run_s"]
-    split["rest"] = max(split["total"] - split["clearance"] - split["energy"], 0.0)
-    split_frac = {k: split[k] / split["total"] for k in ("clearance", "energy", "rest")}
+    def reuse(part, cfg):
+        """A part of a previous run with the same config (resume), else None."""
+        if previous and previous.get("parts_config", {}).get(part) == provenance.to_jsonable(cfg):
+            _progress(f"{part}: reusing {args.out}")
+            return previous[part]
+        return None
+
+    common = {"particles": args.particles, "float32": args.float32, "seed": args.seed}
+    parts_config = {
+        "throughput": {**common, "problems": problem_counts, "chunk": args.chunk},
+        "split_s": {**common, "split_problems": args.split_problems},
+        "quadrature": {**common, "plans": args.plans, "nodes": node_counts, "dense": args.dense},
+    }
+
+    throughput = reuse("throughput", parts_config["throughput"])
+    if throughput is None:
+        throughput = []
+        chunked = lambda probs, X: planner.evaluate_problems(probs, X, args.chunk)  # noqa: E731
+        for n in problem_counts:
+            probs, X = problems(n), particles(n)
+            for variant, fn in (("vmap", batched(planner.evaluate)), (f"lax.map chunk={args.chunk}", chunked)):
+                _progress(f"throughput {args.particles} x {n} ({variant})")
+                r = compile_and_time(fn, probs, X, repeats=3, min_time=0.5)
+                r.update(variant=variant, particles=args.particles, problems=n,
+                         evaluations=args.particles * n, evals_per_s=args.particles * n / r["run_s"],
+                         us_per_eval=1e6 * r["run_s"] / (args.particles * n))
+                throughput.append(r)
+                _progress(f"  {r['evals_per_s']:.0f} evaluations/s (compile {r['compile_s']:.1f} s)")
+
+    split = reuse("split_s", parts_config["split_s"])
+    if split is None:
+        _progress(f"split at {args.particles} x {args.split_problems}")
+        probs, X = problems(args.split_problems), particles(args.split_problems)
+        split = {}
+        for name, fn in (("total", planner.evaluate), ("clearance", clearance_part), ("energy", energy_part)):
+            split[name] = compile_and_time(batched(fn), probs, X, repeats=3, min_time=0.5)["run_s"]
+    parts_sum = split["clearance"] + split["energy"]
+    split_frac = {"clearance": split["clearance"] / max(parts_sum, split["total"]),
+                  "energy": split["energy"] / max(parts_sum, split["total"])}
+    split_frac["rest"] = max(1.0 - split_frac["clearance"] - split_frac["energy"], 0.0)
     _progress("  " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in split_frac.items()))
 
+    cached = reuse("quadrature", parts_config["quadrature"])
+    quad, refs_out = (cached["rows"], cached["reference_energy_J"]) if cached else _quadrature(
+        args, robot, base, np.random.default_rng(args.seed + 1), lo, hi, node_counts)
+
+    config = {"particles": args.particles, "problems": problem_counts, "split_problems": args.split_problems,
+              "plans": args.plans, "nodes": node_counts, "dense": args.dense, "float32": args.float32,
+              "chunk": args.chunk,
+              "problem": {"num_segments": base.num_segments, "num_samples": base.num_samples,
+                          "num_nodes": base.num_nodes, "num_fine": base.num_fine,
+                          "obstacles": int(base.forecast.num), "capsules": robot.num_capsules,
+                          "self_pairs": len(robot.self_pairs), "decision_vars": D}}
+    out = {"meta": provenance.metadata(config, args.seed), "parts_config": parts_config,
+           "throughput": throughput, "split_s": split, "split_fraction": split_frac,
+           "quadrature": {"rows": quad, "reference_energy_J": refs_out}}
+    provenance.write_json(args.out, out)
+    _print_tables(args, throughput, split_frac, quad)
+    return 0
+
+
+def _quadrature(args, robot, base, rng, lo, hi, node_counts):
+    """S2 error rows for the 'box' and 'moderate' plan sets against the dense mj_inverse reference."""
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+    import numpy as np
+
+    from jaxplan import dynamics, objectives, planner
+
+    D = lo.size
     _progress(f"quadrature error on 2 x {args.plans} plans")
     m = mujoco.MjModel.from_xml_string(dynamics.mjcf(robot))
     # free rigid-body dynamics: no joint-range constraint forces in qfrc_inverse (random plans
@@ -167,22 +224,15 @@ def run(args: argparse.Namespace) -> int:
                          "median_rel_error": float(np.median(rel[:, 0])),
                          "max_rel_error_per_joint": float(rel[:, 1].max())})
         _progress(f"  {set_name} done")
+    return quad, refs_out
 
-    config = {"particles": args.particles, "problems": problem_counts, "split_problems": args.split_problems,
-              "plans": args.plans, "nodes": node_counts, "dense": args.dense, "float32": args.float32,
-              "problem": {"num_segments": base.num_segments, "num_samples": base.num_samples,
-                          "num_nodes": base.num_nodes, "num_fine": base.num_fine,
-                          "obstacles": int(base.forecast.num), "capsules": robot.num_capsules,
-                          "self_pairs": len(robot.self_pairs), "decision_vars": D}}
-    out = {"meta": provenance.metadata(config, args.seed), "throughput": throughput,
-           "split_s": split, "split_fraction": split_frac, "quadrature": quad,
-           "reference_energy_J": refs_out}
-    provenance.write_json(args.out, out)
 
-    print(f"| particles x problems | evaluations/s | us/evaluation | compile (s) |")
-    print("|---|---|---|---|")
+def _print_tables(args, throughput, split_frac, quad) -> None:
+    print("| particles x problems | batching | evaluations/s | us/evaluation | compile (s) |")
+    print("|---|---|---|---|---|")
     for r in throughput:
-        print(f"| {r['particles']} x {r['problems']} | {r['evals_per_s']:,.0f} | {r['us_per_eval']:.1f} | {r['compile_s']:.1f} |")
+        print(f"| {r['particles']} x {r['problems']} | {r['variant']} | {r['evals_per_s']:,.0f} "
+              f"| {r['us_per_eval']:.1f} | {r['compile_s']:.1f} |")
     print()
     print(f"time split at {args.particles} x {args.split_problems}: " + ", ".join(
         f"{k} {100 * v:.0f} %" for k, v in split_frac.items()))
@@ -193,7 +243,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"| {q['plans']} | {q['method']} | {q['nodes']} | {q['num_fine'] or '-'} | {q['max_rel_error']:.1e} "
               f"| {q['median_rel_error']:.1e} | {q['max_rel_error_per_joint']:.1e} |")
     print(f"\nwrote {args.out}")
-    return 0
 
 
 if __name__ == "__main__":

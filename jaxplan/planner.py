@@ -379,6 +379,32 @@ evaluate_batch = jax.jit(jax.vmap(evaluate, in_axes=(None, 0)))
 evaluate_batch.__doc__ = """``jit(vmap(evaluate))`` over particles: ``(problem, X (N, D)) -> (F (N, 3), V (N,))``."""
 
 
+def evaluate_problems(problems: ReplanProblem, X, chunk: int = 1) -> tuple[Array, Array]:
+    """:func:`evaluate` for a stack of problems, each with its own particles, in chunks.
+
+    Same result as ``vmap(vmap(evaluate))`` with :func:`problem_axes`, but the problems axis
+    runs as a ``lax.map`` over chunks of ``chunk`` problems (static), so the working set of one
+    step (``chunk x N`` evaluations) stays in cache; on the CPU this was about twice as fast as a
+    full vmap at 64 x 256 (``experiments/bench_evaluate.py`` measures both). Jittable.
+
+    Args:
+        problems: stacked problems (:func:`stack_problems`), leading axis P; one shared robot.
+        X: ``(P, N, D)`` decision vectors.
+        chunk: problems per step (static).
+
+    Returns:
+        ``F (P, N, 3)``, ``violation (P, N)``.
+    """
+    robot = problems.robot
+    per_problem = jax.vmap(evaluate, in_axes=(None, 0))
+
+    def one(args):
+        p, x = args
+        return per_problem(dataclasses.replace(p, robot=robot), x)
+
+    return jax.lax.map(one, (dataclasses.replace(problems, robot=None), X), batch_size=chunk)
+
+
 # --- host side: building problems ---------------------------------------------------------------
 
 def _vec(name, v, dtype, shape=(NUM_JOINTS,)):

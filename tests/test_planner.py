@@ -200,6 +200,9 @@ def test_vmap_over_particles_and_problems_equals_loops(example):
             np.testing.assert_allclose(Fb[j, i], F1, rtol=1e-12)
             np.testing.assert_allclose(Vb[j, i], V1, rtol=1e-12, atol=1e-15)
     assert np.all(np.isfinite(Fb)) and np.all(np.isfinite(Vb))
+    Fc, Vc = jax.jit(pl.evaluate_problems)(batch, Xb)  # chunked over problems: same numbers
+    np.testing.assert_allclose(Fc, Fb, rtol=1e-12)
+    np.testing.assert_allclose(Vc, Vb, rtol=1e-12, atol=1e-15)
     # the hold (x = all vias at q0 of a zero move) costs no energy and no jerk
     np.testing.assert_allclose(Fb[1, 2, 1:], 0.0, atol=1e-12)
 
