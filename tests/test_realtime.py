@@ -90,9 +90,11 @@ def test_splices_are_continuous_in_q_qd_qdd(crossing):
     t, q, qd, qdd, _ = trace.executed(1000.0)
     assert np.abs(np.diff(q, axis=0)).max() < 5e-3
     assert np.abs(np.diff(qd, axis=0)).max() < 2e-2
-    # and it passes through the recorded frame states
-    k = np.round(np.asarray(f.t) * 1000).astype(int)
-    np.testing.assert_allclose(q[k], np.asarray(f.q), atol=1e-9)
+    # and it passes through the recorded frame states (300 Hz puts a sample on every frame time)
+    t300, q300 = trace.executed(300.0)[:2]
+    k = np.round(np.asarray(f.t) * 300).astype(int)
+    np.testing.assert_allclose(t300[k], np.asarray(f.t), atol=1e-12)
+    np.testing.assert_allclose(q300[k], np.asarray(f.q), atol=1e-9)
 
 
 def test_replanning_is_triggered_by_the_prediction(crossing, far):
