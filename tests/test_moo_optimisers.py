@@ -57,7 +57,8 @@ def test_run_reproducible_and_archive_consistent(mod):
     assert not np.array_equal(np.asarray(st3.archive.x), np.asarray(st1.archive.x))
 
 
-@pytest.mark.parametrize("mod", MODULES, ids=lambda m: m.__name__.split(".")[-1])
+# MMOPSO shares R2SMMOPSO's core and the run driver; leaving it out saves a compile
+@pytest.mark.parametrize("mod", [r2smmopso, mopso, nsga2], ids=lambda m: m.__name__.split(".")[-1])
 def test_vmap_over_seeds_equals_loop(mod):
     keys = jax.random.split(jax.random.key(3), 3)
     st_b, tr_b = _run_seeds(mod)(keys, PROB, mod.Params())

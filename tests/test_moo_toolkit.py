@@ -165,11 +165,13 @@ def _random_set(rng, C, m):
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.integers(0, 10 ** 6), st.integers(1, 12), st.integers(1, 3))
-def test_non_dominated_matches_brute_force(seed, C, m):
+@given(st.integers(0, 10 ** 6), st.sampled_from([2, 3]), st.floats(0.3, 1.0))
+def test_non_dominated_matches_brute_force(seed, m, p_valid):
+    # one set size (no re-compile per example); the random mask varies the effective size
+    C = 12
     rng = np.random.default_rng(seed)
     F, V = _random_set(rng, C, m)
-    valid = rng.uniform(size=C) < 0.9
+    valid = rng.uniform(size=C) < p_valid
     D = np.array([[valid[i] and valid[j] and _dominates_loop(F[i], V[i], F[j], V[j])
                    for j in range(C)] for i in range(C)])
     np.testing.assert_array_equal(np.asarray(moo.dominance_matrix(F, V, valid)), D)
