@@ -227,8 +227,9 @@ def markdown(summary: dict, cmd: str, results: dict) -> str:
          f"{anycfg['num_iterations']} iterations per re-plan, {anycfg['num_frames']} frames at 30 Hz. "
          "Mean ± std over seeds. Figure: `results/fig9/fig9.png`; per-run numbers: `results/fig9/results.csv`.", "",
          "| strategy | runs | S1 arrival (s) | S2 MuJoCo energy (J) | S3 RMS jerk (rad/s³) | collision runs "
-         "| min true clearance (mm) | MuJoCo min distance (mm) | re-plans | fallbacks | latency median / p95 (ms) |",
-         "|---|---|---|---|---|---|---|---|---|---|---|"]
+         "| min true clearance (mm) | MuJoCo min distance (mm) | re-plans | fallbacks | latency median / p95 (ms) "
+         "| mean wall per frame (ms) |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for n, s in summary["strategies"].items():
         lat = ("n/a" if s["latency_median_ms"] is None else
                f"{s['latency_median_ms']:.1f} / {s['latency_p95_ms']:.1f}")
@@ -236,16 +237,30 @@ def markdown(summary: dict, cmd: str, results: dict) -> str:
                  f"| {fmt(*s['S3_executed_jerk_rms'][:2])} | {s['collision_runs']} / {s['n']} "
                  f"| {fmt(s['min_true_clearance_m'][0] * 1e3, s['min_true_clearance_m'][1] * 1e3, 0)} "
                  f"| {fmt(s['mujoco_min_distance_m'][0] * 1e3, s['mujoco_min_distance_m'][1] * 1e3, 0)} "
-                 f"| {fmt(*s['replans'][:2], 1)} | {fmt(*s['fallbacks'][:2], 1)} | {lat} |")
+                 f"| {fmt(*s['replans'][:2], 1)} | {fmt(*s['fallbacks'][:2], 1)} | {lat} "
+                 f"| {fmt(*s['ms_per_frame'][:2], 0)} |")
     timed = {n: s["latency_seeds"] for n, s in summary["strategies"].items() if s["latency_seeds"]}
     L += ["", "Latency: the median / p95 column is the per-frame wall time of `jaxplan.realtime.run_timed` "
           "(the jitted frame step driven from Python, compile excluded) on seed(s) "
           + (", ".join(f"{n}: {v}" for n, v in timed.items()) if timed else "none (n/a: not run)")
           + "; the median is over all frames (most frames only check the plan), p95 catches the re-plan frames. "
-          "`ms_per_frame` in results.json / the figure is the wall time of the whole jitted run divided by its "
-          "frames (a mean; the first run of each strategy in a process, which compiles, is left out). "
+          "The mean wall per frame (`ms_per_frame`) is the wall time of the whole jitted run divided by its "
+          "frames, MuJoCo check excluded (a mean over frames; the first run of each strategy in a process, which "
+          "compiles, is left out). "
           "Timings were taken on a shared 2-core CPU under heavy load from other jobs: they are inflated and "
           "only roughly comparable with each other; regenerate on a quiet machine before quoting them.", ""]
+    digests = {n: sorted({c.get("provenance", {}).get("jaxplan_source_sha256_16", "not recorded") for c in r["runs"]})
+               for n, r in results.items()}
+    commits = sorted({c.get("provenance", {}).get("git_commit") or "?" for r in results.values() for c in r["runs"]})
+    L += ["Code versions: the strategies were run in separate processes while the library was still changing; "
+          f"git commits {commits}; jaxplan source digests per strategy {digests}. Rerun the command above on one "
+          "version before comparing strategies closely.", ""]
+    bad = [f"{n}: {s['collision_runs']} / {s['n']} runs with MuJoCo contacts" for n, s in summary["strategies"].items()
+           if s["collision_runs"]]
+    if bad:
+        L += ["**Not yet met:** issue 6 asks for zero contacts with the KF strategies; measured (not tuned): "
+              + "; ".join(bad) + ". No KF run reached the goal within the run; they stop (fallback) and "
+              "re-plan many times while the hand is near.", ""]
     L += ["## Does the prediction matter? (KF vs static, both R2SMMOPSO)", ""]
     cases = summary["prediction_cases"]
     if cases:
@@ -258,6 +273,11 @@ def markdown(summary: dict, cmd: str, results: dict) -> str:
                      f"{c['kf_mujoco_min_distance_mm']:.0f} | {c['static_mujoco_min_distance_mm']:.0f} | "
                      f"{c['kf_contacts']} | {c['static_contacts']} | {ft(c['kf_first_replan_t'])} | "
                      f"{ft(c['static_first_replan_t'])} |")
+        kf_t = [c["kf_first_replan_t"] for c in cases if c["kf_first_replan_t"] is not None]
+        st_t = [c["static_first_replan_t"] for c in cases if c["static_first_replan_t"] is not None]
+        L += ["", f"First plan change (re-plan or fallback): KF at {fmt(*mean_std(kf_t)[:2])} s, static at "
+              f"{fmt(*mean_std(st_t)[:2])} s after the start -- both from the predicted-clearance trigger "
+              "(no hard-coded frame); the KF forecast sees the obstacle coming, the static hold only once it is close."]
         L += ["", f"Static comes closer than KF (MuJoCo min distance) on seeds {summary['static_closer_seeds']} "
               f"({len(summary['static_closer_seeds'])} of {len(cases)}); static collides while KF does not on seeds "
               f"{summary['static_collides_kf_not_seeds']}.", ""]

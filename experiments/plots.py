@@ -288,6 +288,8 @@ def bars(groups: list[str], metrics: dict[str, tuple[list[float], list[float]]],
         mean = np.asarray(mean, float)
         std = np.asarray(std, float)
         ax.bar(x, np.nan_to_num(mean), yerr=np.nan_to_num(std), color=colours, capsize=3)
+        for xi in x[~np.isfinite(mean)]:
+            ax.text(xi, 0.0, "n/a", ha="center", va="bottom", fontsize=8, color="0.4")
         ax.set_xticks(x, groups, rotation=35, ha="right", fontsize=8)
         ax.set_title(label, fontsize=9)
         ax.grid(axis="y", alpha=0.3)
