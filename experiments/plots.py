@@ -185,7 +185,7 @@ def fig5(trace, scenario: Scenario, path, *, robot: Robot | None = None, before_
             ax.plot(*p_obs[:, o].T, ":", color="crimson", lw=1.5, label="obstacle true path" if o == 0 else None)
             top.plot(*p_obs[:, o, :2].T, ":", color="crimson", lw=1.5, label="obstacle true path" if o == 0 else None)
     # equal aspect over the drawn content
-    allp = np.concatenate([tool, p_obs[:, mask].reshape(-1, 3)])
+    allp = np.concatenate([tool, p_obs[:, mask].reshape(-1, 3)] + ([tool_b] if before_plan is not None else []))
     allp = allp[np.all(np.isfinite(allp), axis=1)]
     lo, hi = allp.min(0), allp.max(0)
     centre, half = 0.5 * (lo + hi), 0.5 * max(float(np.max(hi - lo)), 0.3) + 0.1
