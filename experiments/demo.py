@@ -101,7 +101,9 @@ def run(args: argparse.Namespace) -> int:
 
     # Before / after on the first re-plan's problem.
     before = after = None
-    first = int(decided[0]) if decided.size else None
+    # The first frame that adopted an optimised plan (a fallback stop has none to compare).
+    adopted = np.flatnonzero(replanned)
+    first = int(adopted[0]) if adopted.size else (int(decided[0]) if decided.size else None)
     if first is not None:
         problem = realtime.problem_at(trace, scenario, config, first, robot=robot)
         x_ref, info = planner.reference_plan(problem)
@@ -170,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
         ("S2 energy (J)", fmt(summary["S2"]["before"]), fmt(summary["S2"]["after"])),
         ("S3 jerk (rad/s^3)", fmt(summary["S3"]["before"]), fmt(summary["S3"]["after"])),
     ]
-    print("\n  first re-plan (frame {}): reference plan vs chosen plan".format(first))
+    print("\n  first optimised re-plan (frame {}): reference plan vs chosen plan".format(first))
     for r in rows:
         print(f"    {r[0]:<20}{r[1]:>10}{r[2]:>10}")
     print(f"  mission: arrival {fmt(arrival, '.2f')} s, energy {report.energy_J:.2f} J (mj_inverse), "

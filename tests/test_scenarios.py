@@ -33,7 +33,8 @@ def test_paper_obstacle_crosses_the_nominal_tool_path(robot):
                                         sc.q_goal, jnp.array([T_nom])), jnp.array([T_nom / 2]))[0][0]
     p_tool = np.asarray(kinematics.flange(robot, q_mid))[:3, 3]
     p_obs, _ = scenarios.obstacle_state(sc, jnp.asarray(T_nom / 2))
-    np.testing.assert_allclose(np.asarray(p_obs[0]), p_tool, atol=1e-9)
+    # cubic Hermite interpolation of the quintic reach profile between 10 ms truth samples
+    np.testing.assert_allclose(np.asarray(p_obs[0]), p_tool, atol=1e-6)
 
 
 def test_obstacle_state_interpolation_matches_the_motion_model(robot):
