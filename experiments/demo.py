@@ -57,17 +57,6 @@ def _progress(quiet: bool):
     return show
 
 
-def jerk_rms_total(t, qddd, t_end) -> float:
-    """S3 of a sampled motion: sum over joints of sqrt(1/T integral jerk^2 dt) on [0, t_end]."""
-    import numpy as np
-
-    keep = t <= t_end + 1e-12
-    tt, jj = t[keep], qddd[keep]
-    if tt.size < 2 or t_end <= 0:
-        return float("nan")
-    return float(np.sum(np.sqrt(np.trapezoid(jj ** 2, tt, axis=0) / t_end)))
-
-
 def run(args: argparse.Namespace) -> int:
     if args.frames < 2 or args.particles < 1 or args.iterations < 1:
         raise ValueError("--frames must be >= 2, --particles and --iterations >= 1")
@@ -78,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     import jaxplan
+    from experiments.table3 import executed_jerk_rms
     from jaxplan import planner, provenance, realtime, scenarios, sim
 
     out = args.out
@@ -119,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     arrival = trace.arrival_time()
     t_end = arrival if np.isfinite(arrival) else float(t_dense[-1])
     mission = {"S1_arrival_s": arrival, "S2_energy_J_mj_inverse": report.energy_J,
-               "S3_jerk_rms": jerk_rms_total(t_dense, qddd_dense, t_end)}
+               "S3_jerk_rms": executed_jerk_rms(t_dense, qddd_dense, t_end)}
 
     def pair(i):
         return {"before": None if before is None else before["F"][i],
