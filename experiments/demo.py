@@ -27,7 +27,7 @@ import time
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="results/demo", help="output folder (default results/demo)")
     p.add_argument("--seed", type=int, default=0, help="scenario and run seed (default 0)")
-    p.add_argument("--frames", type=int, default=240, help="camera frames at 30 Hz (default 240 = 8 s)")
+    p.add_argument("--frames", type=int, default=300, help="camera frames at 30 Hz (default 300 = 10 s, the paper's Fig. 8 window)")
     p.add_argument("--particles", type=int, default=24, help="swarm size per re-plan (default 24)")
     p.add_argument("--iterations", type=int, default=16, help="optimiser iterations per re-plan (default 16)")
     p.add_argument("--optimizer", default="r2smmopso", choices=["r2smmopso", "mmopso", "mopso", "nsga2"])

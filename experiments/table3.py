@@ -49,7 +49,7 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, seeds: int = 20) -> None:
     """Arguments of the closed loop shared by table3, fig8 and fig9 (explicit, so runs do not drift)."""
     p.add_argument("--seeds", type=int, default=seeds, help="number of seeds (paper task seeds)")
     p.add_argument("--seed0", type=int, default=0, help="first seed")
-    p.add_argument("--frames", type=int, default=240, help="camera frames per run (30 Hz)")
+    p.add_argument("--frames", type=int, default=300, help="camera frames per run (30 Hz; 300 = the paper's 10 s)")
     p.add_argument("--particles", type=int, default=16, help="optimiser particles / population")
     p.add_argument("--archive", type=int, default=16, help="optimiser archive size")
     p.add_argument("--iterations", type=int, default=10, help="optimiser iterations per re-plan")
@@ -68,9 +68,7 @@ def loop_config(args, *, optimizer: str = "r2smmopso", prediction: str = "kf") -
         optimizer=optimizer, prediction=prediction, frame_rate=30.0, num_frames=args.frames,
         horizon=args.horizon, horizon_points=args.horizon_points, num_particles=args.particles,
         archive_size=args.archive, num_iterations=args.iterations, num_segments=args.segments,
-        num_samples=args.samples, t_min=0.15, warm_start=True,
-        replan=planner.ReplanParams(margin=0.03, k_sigma=2.0, limit_scale=0.9),
-        trigger_margin=0.03, jerk_std=2.0, sigma_cap=0.05)
+        num_samples=args.samples, t_min=0.15, warm_start=True)  # margins, noise, decays: Config's defaults
 
 
 def enable_compile_cache() -> None:

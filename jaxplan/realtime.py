@@ -7,7 +7,10 @@ Layer 8 of DESIGN.md section 4. Per frame ``k`` (time ``t_k = k / frame_rate``):
 3. Kalman update (constant-acceleration model, eqs. 3-8; a NaN frame is predict-only; a filter
    starts at an obstacle's first seen frame) -- or, for the ``"static"`` strategy, hold the last
    measurement (the obstacle is assumed not to move);
-4. forecast every obstacle over ``horizon`` s (mean and covariance, :func:`jaxplan.prediction.forecast`);
+4. forecast every obstacle over ``horizon`` s (mean and covariance of the filtered state; the
+   extrapolation may damp velocity and acceleration, :func:`jaxplan.prediction.kalman.damped_forecast`,
+   so that measurement noise on a resting obstacle does not grow into metres over the horizon;
+   with both decay rates 0 it is the paper's constant-acceleration forecast);
 5. check the remaining plan: its clearance at the forecast times, radii inflated by
    ``k_sigma * sigma(t)``; a re-plan is triggered if it drops under ``trigger_margin``, or if the
    robot stands still away from the goal (after a fallback);
@@ -15,8 +18,9 @@ Layer 8 of DESIGN.md section 4. Per frame ``k`` (time ``t_k = k / frame_rate``):
    warm-started from the previous archive; choose the feasible archive member nearest the ideal
    point (normalised Tchebycheff, equal weights, :func:`choose`); the new plan starts at the
    current state, so q, qd and qdd are continuous at the splice by construction. If nothing
-   feasible was found: the safe fallback (:func:`stop_plan`: decelerate to rest within the
-   limits), flagged.
+   feasible was found: the safe fallback (:func:`fallback_plan`: decelerate to rest within the
+   limits, the rest point moved away from the predicted obstacle where that gains clearance),
+   flagged.
 
 The frame loop is a ``lax.scan`` (:func:`run`); the re-plan sits in a ``lax.cond``, so on one
 scenario it only runs on the frames that need it. Under ``jax.vmap`` a ``lax.cond`` with a
@@ -65,6 +69,9 @@ class Config:
         replan: :class:`jaxplan.planner.ReplanParams` (margin, k_sigma, limit_scale, ...).
         trigger_margin: re-plan when the remaining plan's predicted clearance is below this (m).
         jerk_std: the KF's white-jerk process noise (m/s^3).
+        velocity_decay, accel_decay: rates (1/s) of the forecast's damped extrapolation
+            (:func:`jaxplan.prediction.kalman.damped_transition`); 0 and 0 is the paper's
+            constant-acceleration forecast.
         sigma_cap: the forecast sigma used for the chance constraint is capped here (m): a
             constant-acceleration forecast's sigma grows like t^2 (and t^3 from the jerk noise),
             so seconds ahead it would inflate a hand-sized obstacle to metres and make every plan
@@ -82,15 +89,17 @@ class Config:
     """
 
     replan: planner.ReplanParams = dataclasses.field(
-        default_factory=lambda: planner.ReplanParams(margin=0.03, k_sigma=2.0, limit_scale=0.9))
-    trigger_margin: Any = 0.03
+        default_factory=lambda: planner.ReplanParams(margin=0.05, k_sigma=2.0, limit_scale=0.9))
+    trigger_margin: Any = 0.05
     jerk_std: Any = 2.0
-    sigma_cap: Any = 0.05
+    velocity_decay: Any = 2.0
+    accel_decay: Any = 2.0
+    sigma_cap: Any = 0.02
     opt: Any = None
     optimizer: str = _static("r2smmopso")
     prediction: str = _static("kf")
     frame_rate: float = _static(30.0)
-    num_frames: int = _static(240)
+    num_frames: int = _static(300)
     horizon: float = _static(3.0)
     horizon_points: int = _static(25)
     num_particles: int = _static(24)
@@ -235,17 +244,19 @@ def choose(F, V, valid, weights=None):
     return jnp.argmin(score), jnp.any(ok)
 
 
-def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0) -> tr.Plan:
+def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, offset=None) -> tr.Plan:
     """The safe fallback: decelerate from (q, qd, qdd) to rest, within the limits where possible.
 
-    One quintic to rest at ``q + qd T / 2 + qdd T^2 / 12`` (the stop point of a smooth
-    deceleration) with the shortest T among 0.1 .. 3 s whose samples respect the rate limits,
-    followed by ``num_segments - 1`` hold segments (to keep the plan's static shape).
+    One quintic to rest at ``q + qd T / 2 + qdd T^2 / 12 + offset`` (the stop point of a smooth
+    deceleration, moved by ``offset`` rad, default 0) with the shortest T among 0.1 .. 3 s whose
+    samples respect the rate limits, followed by ``num_segments - 1`` hold segments (to keep the
+    plan's static shape).
     """
     Ts = jnp.linspace(0.1, 3.0, 30).astype(q.dtype)
+    offset = jnp.zeros_like(q) if offset is None else jnp.asarray(offset, q.dtype)
 
     def cand(T):
-        qf = q + qd * T / 2 + qdd * T * T / 12
+        qf = q + qd * T / 2 + qdd * T * T / 12 + offset
         qf = jnp.clip(qf, robot.q_min, robot.q_max)
         c = tr.quintic_coeffs(T, q, qd, qdd, qf, jnp.zeros_like(q), jnp.zeros_like(q))
         s = jnp.linspace(0.0, 1.0, 17).astype(q.dtype) * T
@@ -263,6 +274,51 @@ def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0) -> t
     zeros = jnp.zeros((num_segments, NUM_JOINTS), q.dtype)
     return tr.from_knots(knots_q, jnp.concatenate([qd[None], zeros]), jnp.concatenate([qdd[None], zeros]),
                          jnp.concatenate([T[None], hold]))
+
+
+def _forecast_clearance(problem: planner.ReplanProblem, q, t) -> Array:
+    """Smallest clearance of configurations ``q (N, 6)`` at lead times ``t (N,)`` to the forecast
+    (radii inflated by ``k_sigma`` sigma) and, less ``self_margin``, to the robot itself (m)."""
+    obs, self_c = planner.clearance_at(problem, q, t)
+    return jnp.minimum(jnp.min(obs), jnp.min(self_c) - problem.params.self_margin)
+
+
+def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale=1.0,
+                  steps=(0.0, 0.1, 0.2, 0.35)) -> tuple[tr.Plan, Array]:
+    """The safe fallback when the optimiser found nothing feasible: stop, backing away if that helps.
+
+    Candidates are :func:`stop_plan` (decelerate to rest within the limits) with the rest point
+    moved by ``step`` rad (each of ``steps``) along the gradient of the stopped configuration's
+    worst forecast clearance -- i.e. away from where the obstacle is predicted to be. Each is
+    checked against the forecast on its grid of lead times; the one with the largest clearance
+    wins (the first, a plain stop, on ties). A plain stop is what the paper's strategy implies; an
+    obstacle that comes *to* a stopped robot (a reaching hand) needs the robot to make room.
+
+    Returns:
+        ``(plan, predicted clearance of the chosen candidate (m))``.
+    """
+    robot = problem.robot
+    q, qd, qdd = problem.q0, problem.qd0, problem.qdd0
+    lead = problem.forecast.times
+    base = stop_plan(robot, q, qd, qdd, num_segments, limit_scale)
+    q_rest = base.coeffs[-1, :, 0]  # the hold segments start (and stay) at the rest point
+
+    def worst(qq):
+        return _forecast_clearance(problem, jnp.broadcast_to(qq, (lead.shape[0], NUM_JOINTS)), lead)
+
+    g = jax.grad(worst)(q_rest)
+    g = jnp.where(jnp.all(jnp.isfinite(g)), g, 0.0)
+    g = g / jnp.maximum(jnp.linalg.norm(g), 1e-9)
+
+    def cand(step):
+        plan = stop_plan(robot, q, qd, qdd, num_segments, limit_scale, offset=step * g)
+        qs = tr.sample(plan, lead)[0]
+        return plan, _forecast_clearance(problem, qs, lead)
+
+    plans, clear = jax.vmap(cand)(jnp.asarray(steps, q.dtype))
+    clear = jnp.where(jnp.isnan(clear), -jnp.inf, clear)
+    i = jnp.argmax(clear)
+    return jax.tree_util.tree_map(lambda x: x[i], plans), clear[i]
 
 
 def _template_problem(robot: Robot, scenario: Scenario, config: Config, num_obstacles: int):
@@ -292,7 +348,7 @@ _SEED_DIRECTIONS = (
 
 
 def seed_candidates(problem: planner.ReplanProblem, limit_scale=1.0,
-                    lifts=(0.3, 0.7), safety=(1.3, 2.0)) -> Array:
+                    lifts=(0.3, 0.7), safety=(1.3, 2.0), retreats=(0.25, 0.5)) -> Array:
     """Structured starting points for the swarm (traced): detours around the straight path.
 
     Vias on the straight joint-space line from the current configuration to the goal, unmoved
@@ -329,6 +385,23 @@ def seed_candidates(problem: planner.ReplanProblem, limit_scale=1.0,
         for wait in (0.5, 1.0):
             T = jnp.concatenate([wait * hi[-K:-K + 1], jnp.full((K - 1,), 1.3 * t_go / (K - 1), dtype)])
             rows.append(jnp.concatenate([wait_vias.reshape(-1), T])[None])
+    # Back off, wait, then go: move to a retreat point (back along the path, or shoulder back and
+    # elbow up), hold there (an obstacle that comes *to* the robot needs room, not a stop), then
+    # the straight path to the goal.
+    if K > 2:
+        path = (qg - q0) / jnp.maximum(jnp.linalg.norm(qg - q0), 1e-6)
+        backs = jnp.stack([-path, dirs[0]])
+        t_go = tr.rest_to_rest_time(problem.robot, qg - q0, limit_scale)
+        for beta in retreats:
+            for d in backs:
+                q_r = jnp.clip(q0 + beta * d, problem.robot.q_min, problem.robot.q_max)
+                t_back = tr.rest_to_rest_time(problem.robot, q_r - q0, limit_scale)
+                vias_r = jnp.concatenate([q_r[None], jnp.broadcast_to(q_r, (K - 2, NUM_JOINTS))])
+                for wait, f_back in ((0.5, 1.2), (1.0, 1.2), (0.5, 2.0), (1.0, 2.0)):
+                    T = jnp.concatenate([jnp.maximum(f_back * t_back, 1.5 * lo[-K:-K + 1]),
+                                         jnp.full((K - 2,), wait / (K - 2), dtype) * hi[-K + 1:-K + 2],
+                                         (1.5 * t_go)[None]])
+                    rows.append(jnp.concatenate([vias_r.reshape(-1), T])[None])
     return jnp.clip(jnp.concatenate(rows), lo, hi)
 
 
@@ -388,7 +461,9 @@ def _frame_step(robot: Robot, scenario: Scenario, config: Config, template: plan
 
     # 4. forecast
     if config.prediction == "kf":
-        means, covs = jax.vmap(lambda x, P: kalman.forecast(config.jerk_std, x, P, lead))(kf_x, kf_P)
+        means, covs = jax.vmap(lambda x, P: kalman.damped_forecast(
+            config.jerk_std, x, P, lead, velocity_decay=config.velocity_decay,
+            accel_decay=config.accel_decay))(kf_x, kf_P)
         sym = 0.5 * (covs + jnp.swapaxes(covs, -1, -2))
         sigma = jnp.sqrt(jnp.maximum(jnp.linalg.eigvalsh(sym)[..., -1], 0.0))
         sigma = jnp.minimum(sigma, config.sigma_cap)
@@ -434,7 +509,7 @@ def _frame_step(robot: Robot, scenario: Scenario, config: Config, template: plan
         i, feasible = choose(F, V, valid)
         x = X[i]
         new_plan = planner.decode(problem, x)
-        stop = stop_plan(robot, q, qd, qdd, K, config.replan.limit_scale)
+        stop, _ = fallback_plan(problem, K, config.replan.limit_scale)
         plan = jax.tree_util.tree_map(lambda a, b: jnp.where(feasible, a, b), new_plan, stop)
         # warm start: keep the previous archive if this one found nothing usable
         arch_x = jnp.where(jnp.any(valid), X, carry.arch_x)

@@ -170,7 +170,8 @@ def reach(point, t_cross, ts, *, start, move_s=0.8, dwell_s=0.5) -> motion.Motio
 
 
 def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, kind: str = "reach",
-               reach_from: float = 0.45, speed=(0.25, 0.25), cross_fraction: float = 0.5,
+               reach_from: float = 0.6, reach_s: float = 1.2, dwell_s: float = 0.5,
+               speed=(0.25, 0.25), cross_fraction: float = 0.5,
                duration: float = 12.0, truth_dt: float = 0.01,
                camera: camera_mod.Camera | None = None, robot: Robot | None = None) -> Scenario:
     """The paper's grasping task with one obstacle that crosses the nominal path mid-motion.
@@ -182,8 +183,13 @@ def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, kind: str = "rea
 
     * ``kind="reach"`` (default): a human hand (:func:`reach`) resting ``reach_from`` m out from
       the robot (radially, at the crossing height, turned by a random angle of up to 30 deg
-      from ``seed``) reaches into the path, dwells 0.5 s, and withdraws -- it enters from
-      outside the robot's envelope and leaves again;
+      from ``seed``) reaches into the path in ``reach_s`` s (minimum jerk, peak speed
+      ``1.875 reach_from / reach_s``: 0.94 m/s by default), dwells ``dwell_s`` s on the path, and
+      withdraws -- it enters from outside the robot's envelope and leaves again. The defaults
+      make the reach visible for ``reach_s`` = 1.2 s before the crossing, about half the
+      nominal move; a faster, shorter reach (e.g. ``reach_from=0.45, reach_s=0.8``) starts
+      when the tool is already within 0.15 m of the point and leaves the robot no time to stop
+      and back off (see README, "The real-time loop");
     * ``kind="line"``: a straight, nearly horizontal pass at ``speed`` (m/s, a (lo, hi) range)
       in a random direction from ``seed``;
     * ``kind="drop"``: an object lowered vertically at the mean of ``speed`` through the path
@@ -216,7 +222,8 @@ def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, kind: str = "rea
         angle = float(jax.random.uniform(key, (), minval=-np.pi / 6, maxval=np.pi / 6))
         c, s_ = np.cos(angle), np.sin(angle)
         out = np.array([c * radial[0] - s_ * radial[1], s_ * radial[0] + c * radial[1], 0.0])
-        m = reach(point, t_cross, ts, start=np.asarray(point) + reach_from * out)
+        m = reach(point, t_cross, ts, start=np.asarray(point) + reach_from * out, move_s=reach_s,
+                  dwell_s=dwell_s)
     elif kind == "drop":
         v = float(np.mean(speed))
         tau = ts - t_cross

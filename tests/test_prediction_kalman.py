@@ -269,3 +269,34 @@ def test_bad_sequences_raise_on_host_and_flag_when_traced():
     assert np.isnan(bad(-0.1, 1.0)).all()
     assert np.isnan(bad(DT, -1.0)).all()
     assert np.isfinite(bad(DT, 1.0)).all()
+
+
+def test_damped_forecast_against_an_ode_solver():
+    """scipy's solve_ivp integrates dp = v, dv = a - lv v, da = -la a; zero rates give eq. (3)."""
+    from scipy.integrate import solve_ivp
+
+    from jaxplan.prediction import kalman
+
+    rng = np.random.default_rng(4)
+    x = jnp.asarray(rng.normal(size=9))
+    P = jnp.asarray(np.diag(rng.uniform(0.01, 0.1, 9)))
+    times = jnp.array([0.0, 0.1, 0.7, 2.0, 3.0])
+    m0, c0 = kalman.damped_forecast(2.0, x, P, times)
+    m1, c1 = forecast(2.0, x, P, times)
+    np.testing.assert_allclose(m0, m1, atol=1e-12)
+    np.testing.assert_allclose(c0, c1, atol=1e-12)
+    lv, la = 1.3, 2.7
+    means, covs = kalman.damped_forecast(2.0, x, P, times, velocity_decay=lv, accel_decay=la)
+    xs = np.asarray(x).reshape(3, 3)  # rows p, v, a; columns axes
+
+    def rhs(_, y):
+        p, v, a = y.reshape(3, 3)
+        return np.concatenate([v, a - lv * v, -la * a])
+
+    sol = solve_ivp(rhs, (0.0, 3.0), xs.ravel(), t_eval=np.asarray(times), rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(np.asarray(means), sol.y[:3].T, atol=1e-8)
+    # a resting obstacle stays put, a moving one comes to rest at p + v / lv + a / (lv la)
+    far, _ = kalman.damped_forecast(2.0, x, P, jnp.array([60.0]), velocity_decay=lv, accel_decay=la)
+    np.testing.assert_allclose(far[0], xs[0] + xs[1] / lv + xs[2] / (lv * la), atol=1e-9)
+    assert np.all(np.linalg.eigvalsh(np.asarray(covs)) > 0)
+    assert np.isnan(kalman.damped_forecast(2.0, x, P, jnp.array([-0.1]))[0]).all()

@@ -67,7 +67,7 @@ def test_stop_plan_starts_at_the_state_and_ends_at_rest(robot):
 def test_seed_candidates_lie_in_the_box(robot):
     problem = jaxplan.planner.example_problem(robot)
     X = realtime.seed_candidates(problem)
-    assert X.shape == (20, problem.num_vars)
+    assert X.shape == (36, problem.num_vars)  # 18 detours, 2 wait-then-go, 16 back-off-wait-go
     assert (np.asarray(X) >= np.asarray(problem.lower)).all() and (np.asarray(X) <= np.asarray(problem.upper)).all()
 
 

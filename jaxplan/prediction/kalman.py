@@ -56,6 +56,7 @@ __all__ = [
     "track_step",
     "forecast",
     "forecast_state",
+    "damped_transition",
 ]
 
 _DIM = 3
@@ -409,3 +410,55 @@ def forecast(model_or_params, x: jax.Array, P: jax.Array,
     """
     means, covs = forecast_state(model_or_params, x, P, times)
     return means[:, :_DIM], covs[:, :_DIM, :_DIM]
+
+
+def damped_transition(t: jax.Array, velocity_decay=0.0, accel_decay=0.0) -> jax.Array:
+    """Transition ``Phi(t)`` (9, 9) of the damped kinematic model (Singer-type, per axis)::
+
+        dp/dt = v,   dv/dt = a - velocity_decay * v,   da/dt = -accel_decay * a
+
+    i.e. ``expm(A t)`` with ``A = [[0, 1, 0], [0, -lv, 1], [0, 0, -la]]``. With both decay
+    rates 0 it is the constant-acceleration :func:`transition` (eq. 3). A positive
+    ``accel_decay`` (1/s) makes an estimated acceleration fade (Singer 1970: manoeuvres end), a
+    positive ``velocity_decay`` makes the obstacle come to rest (a reaching hand stops): the
+    forecast of a noisy, slow or stopping obstacle then stays bounded over a long horizon instead
+    of growing like ``a t^2 / 2``. Rates are traced (sweepable); ``t >= 0`` (s).
+    """
+    t = jnp.asarray(t)
+    lv = jnp.asarray(velocity_decay, t.dtype)
+    la = jnp.asarray(accel_decay, t.dtype)
+    zero, one = jnp.zeros((), t.dtype), jnp.ones((), t.dtype)
+    A = jnp.stack([jnp.stack([zero, one, zero]), jnp.stack([zero, -lv, one]), jnp.stack([zero, zero, -la])])
+    phi = jax.scipy.linalg.expm(A * t)
+    return jnp.kron(phi, jnp.eye(_DIM, dtype=phi.dtype))
+
+
+def damped_forecast(jerk_std, x: jax.Array, P: jax.Array, times: jax.Array, *,
+                    velocity_decay=0.0, accel_decay=0.0) -> tuple[jax.Array, jax.Array]:
+    """Position forecast of the filtered CA state under :func:`damped_transition`.
+
+    The filter itself stays the paper's constant-acceleration KF (eqs. 3-8); only the
+    extrapolation damps. Mean ``Phi(t) x``; covariance ``Phi(t) P Phi(t)^T + Q(t)`` with the
+    undamped white-jerk ``Q`` (conservative: damping only shrinks the noise a forecast gathers).
+    With both rates 0 this equals :func:`forecast`.
+
+    Args:
+        jerk_std: the process noise (m s^-2.5). x: (9,) state. P: (9, 9).
+        times: (n,) lead times (s) >= 0 (NaN for negative ones).
+        velocity_decay, accel_decay: rates (1/s), >= 0, traced.
+
+    Returns:
+        ``means`` (n, 3) (m) and ``covs`` (n, 3, 3) (m^2).
+    """
+    jerk_std = _jerk_std(jerk_std)
+
+    def one(t):
+        Ft = damped_transition(t, velocity_decay, accel_decay).astype(x.dtype)
+        return Ft @ x, _sym(Ft @ P @ Ft.T + process_noise(t, jerk_std).astype(P.dtype))
+
+    times = jnp.asarray(times, dtype=x.dtype)
+    means, covs = jax.vmap(one)(jnp.maximum(times, 0.0))
+    bad = times < 0
+    means = jnp.where(bad[:, None], jnp.nan, means)[:, :_DIM]
+    covs = jnp.where(bad[:, None, None], jnp.nan, covs)[:, :_DIM, :_DIM]
+    return means, covs
