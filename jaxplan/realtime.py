@@ -354,10 +354,13 @@ def seed_candidates(problem: planner.ReplanProblem, limit_scale=1.0,
     Vias on the straight joint-space line from the current configuration to the goal, unmoved
     or displaced by ``lift`` rad along each of :data:`_SEED_DIRECTIONS`; each segment's
     duration ``safety`` times its rest-to-rest time within the limits (at least the box's
-    lower bound). ``(1 + 4 len(lifts)) len(safety)`` detour rows plus two wait-then-go rows (the first via at the
-    current configuration, held for half or all of the longest segment), clipped into the box. Random particles
-    alone rarely start feasible in a 15-dimensional box; these give the swarm feasible or
-    nearly feasible plans to improve on (MMOPSO itself is unchanged).
+    lower bound). ``(1 + 4 len(lifts)) len(safety)`` detour rows, two wait-then-go rows (the
+    first via at the current configuration, held for half or all of the longest segment) and, for
+    three or more segments, ``8 len(retreats)`` back-off-wait-go rows (move ``retreat`` rad back
+    along the path or shoulder-back-elbow-up, fast or slow, hold there for half or all of the
+    longest segment, then go), clipped into the box. Random particles alone rarely start feasible
+    in a 15-dimensional box; these give the swarm feasible or nearly feasible plans to improve on
+    (MMOPSO itself is unchanged).
     """
     K = problem.num_segments
     dtype = problem.q0.dtype
