@@ -277,10 +277,13 @@ def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, offs
 
 
 def _forecast_clearance(problem: planner.ReplanProblem, q, t) -> Array:
-    """Smallest clearance of configurations ``q (N, 6)`` at lead times ``t (N,)`` to the forecast
-    (radii inflated by ``k_sigma`` sigma) and, less ``self_margin``, to the robot itself (m)."""
+    """Clearance of configurations ``q (N, 6)`` at lead times ``t (N,)`` to the forecast (radii
+    inflated by ``k_sigma`` sigma) and, less ``self_margin``, to the robot itself: ``(N,)`` m."""
     obs, self_c = planner.clearance_at(problem, q, t)
-    return jnp.minimum(jnp.min(obs), jnp.min(self_c) - problem.params.self_margin)
+    return jnp.minimum(obs, self_c - problem.params.self_margin)
+
+
+_NEAR = 0.02  # m: length scale of the fallback's closeness penalty
 
 
 def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale=1.0,
@@ -290,12 +293,14 @@ def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale
     Candidates are :func:`stop_plan` (decelerate to rest within the limits) with the rest point
     moved by ``step`` rad (each of ``steps``) along the gradient of the stopped configuration's
     worst forecast clearance -- i.e. away from where the obstacle is predicted to be. Each is
-    checked against the forecast on its grid of lead times; the one with the largest clearance
-    wins (the first, a plain stop, on ties). A plain stop is what the paper's strategy implies; an
-    obstacle that comes *to* a stopped robot (a reaching hand) needs the robot to make room.
+    checked against the forecast on its grid of lead times and scored by the closeness penalty
+    ``sum_t exp(-clearance(t) / 2 cm)`` (a smooth leximin: the first lead times are the same for
+    every candidate, so the smallest clearance alone often ties); the least penalised wins (a
+    plain stop on ties). A plain stop is what the paper's strategy implies; an obstacle that comes
+    *to* a stopped robot (a reaching hand) needs the robot to make room.
 
     Returns:
-        ``(plan, predicted clearance of the chosen candidate (m))``.
+        ``(plan, smallest predicted clearance of the chosen candidate (m))``.
     """
     robot = problem.robot
     q, qd, qdd = problem.q0, problem.qd0, problem.qdd0
@@ -304,7 +309,7 @@ def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale
     q_rest = base.coeffs[-1, :, 0]  # the hold segments start (and stay) at the rest point
 
     def worst(qq):
-        return _forecast_clearance(problem, jnp.broadcast_to(qq, (lead.shape[0], NUM_JOINTS)), lead)
+        return jnp.min(_forecast_clearance(problem, jnp.broadcast_to(qq, (lead.shape[0], NUM_JOINTS)), lead))
 
     g = jax.grad(worst)(q_rest)
     g = jnp.where(jnp.all(jnp.isfinite(g)), g, 0.0)
@@ -312,12 +317,12 @@ def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale
 
     def cand(step):
         plan = stop_plan(robot, q, qd, qdd, num_segments, limit_scale, offset=step * g)
-        qs = tr.sample(plan, lead)[0]
-        return plan, _forecast_clearance(problem, qs, lead)
+        c = _forecast_clearance(problem, tr.sample(plan, lead)[0], lead)
+        c = jnp.where(jnp.isnan(c), -1.0, jnp.clip(c, -1.0, 1.0))
+        return plan, jnp.min(c), jnp.sum(jnp.exp(-c / _NEAR))
 
-    plans, clear = jax.vmap(cand)(jnp.asarray(steps, q.dtype))
-    clear = jnp.where(jnp.isnan(clear), -jnp.inf, clear)
-    i = jnp.argmax(clear)
+    plans, clear, penalty = jax.vmap(cand)(jnp.asarray(steps, q.dtype))
+    i = jnp.argmin(penalty)
     return jax.tree_util.tree_map(lambda x: x[i], plans), clear[i]
 
 

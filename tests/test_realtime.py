@@ -147,3 +147,28 @@ def test_bad_config_raises_value_error(crossing):
         realtime.Config(num_frames=0)
     with pytest.raises(ValueError, match="frame_rate"):
         realtime.run(jax.random.PRNGKey(0), sc, realtime.Config(frame_rate=15.0))
+
+
+def test_fallback_backs_away_from_an_obstacle_predicted_at_the_stop_point(robot):
+    """The fallback is a stop (ends at rest, starts at the state); with a sphere forecast just
+    beside the stopped tool it moves the rest point away and gains clearance over a plain stop."""
+    import dataclasses as dc
+
+    problem = jaxplan.planner.example_problem(robot)
+    q0 = problem.q0
+    qd0 = jnp.asarray([0.3, 0.1, -0.1, 0.0, 0.1, 0.0])
+    tool = np.asarray(jaxplan.kinematics.fk_positions(robot, q0))[6]
+    fc = jaxplan.planner.make_forecast([0.0, 1.0], np.stack([tool + [0.0, 0.0, -0.1]] * 2)[None],
+                                       [0.06], dtype=robot.dtype)
+    problem = dc.replace(problem, qd0=qd0, forecast=fc)
+    plan, clear = realtime.fallback_plan(problem, 3)
+    s = trajectory.sample(plan, jnp.asarray([0.0, float(plan.duration)]))
+    np.testing.assert_allclose(np.asarray(s[0][0]), q0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(s[1][0]), qd0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(s[1][1]), 0.0, atol=1e-12)
+    stop = realtime.stop_plan(robot, q0, qd0, jnp.zeros(6), 3)
+    lead = problem.forecast.times
+    plain = float(jnp.min(realtime._forecast_clearance(problem, trajectory.sample(stop, lead)[0], lead)))
+    assert float(clear) >= plain  # the first lead time is the same for every candidate
+    later = realtime._forecast_clearance(problem, trajectory.sample(plan, lead)[0], lead)[1:]
+    assert float(jnp.min(later)) > float(jnp.min(realtime._forecast_clearance(problem, trajectory.sample(stop, lead)[0], lead)[1:])) + 0.01
