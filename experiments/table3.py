@@ -172,9 +172,12 @@ def mission_metrics(trace, scenario, *, sim_rate: float = 1000.0) -> dict:
 
 
 def read_chunk(path: Path, cfg_dict: dict) -> dict | None:
-    """A chunk written by an earlier run with the same config, or None (then it is recomputed)."""
+    """A chunk written by an earlier run with the same config *and* the same jaxplan sources
+    (:func:`source_digest`), or None (then it is recomputed): a code change invalidates chunks."""
     old = provenance.read_json(path)
     if old is None or old.get("provenance", {}).get("config") != provenance.to_jsonable(cfg_dict):
+        return None
+    if old["provenance"].get("jaxplan_source_sha256_16") != _SOURCE_DIGEST:
         return None
     return old
 
