@@ -24,6 +24,7 @@ COMMANDS: dict[str, str] = {
     "bench-moo": "experiments.bench_moo",
     "prediction": "experiments.prediction",
     "bench-prediction": "experiments.bench_prediction",
+    "bench-realtime": "experiments.bench_realtime",
     "table3": "experiments.table3",
     "fig8": "experiments.fig8",
     "fig9": "experiments.fig9",

@@ -1,0 +1,99 @@
+"""Benchmark the closed loop over batches of scenarios: lax.map vs vmap (writes results/bench/realtime.json).
+
+``jaxplan.realtime.run_batch`` on B copies of the paper's task (one scenario, B different keys:
+camera noise and optimiser draws differ, so re-plans fall on different frames), for each batch
+size and both batch modes:
+
+* ``map`` (``vectorize=False``): scenarios one after the other; the re-plan's ``lax.cond`` stays a
+  cond, so a frame pays for the optimiser only when it re-plans;
+* ``vmap`` (``vectorize=True``): all scenarios in lock-step; under vmap the cond becomes a select
+  and every frame of every scenario runs the optimiser.
+
+Reported per (mode, B): compile time (``lower().compile()``), run time (median of ``--repeats``),
+scenario-frames per second, and the mean number of re-plans per run (a run's frames that adopted
+an optimised plan or a fallback). The point: on a CPU ``map`` wins (most frames only check the
+plan); on a GPU ``vmap`` amortises the optimiser over many scenarios. Sizes are small by default
+(compile time dominates on 2 cores); ``--float32`` for GPUs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--batches", default="1,8", help="comma-separated scenario counts (default 1,8)")
+    p.add_argument("--modes", default="map,vmap", help="comma-separated: map, vmap (default both)")
+    p.add_argument("--frames", type=int, default=60, help="camera frames per run (default 60 = 2 s)")
+    p.add_argument("--particles", type=int, default=16, help="swarm size per re-plan (default 16)")
+    p.add_argument("--iterations", type=int, default=10, help="optimiser iterations per re-plan (default 10)")
+    p.add_argument("--repeats", type=int, default=2, help="timed runs per point (median; default 2)")
+    p.add_argument("--float32", action="store_true", help="float32 (default float64)")
+    p.add_argument("--out", default="results/bench/realtime.json", help="result JSON")
+
+
+def _log(msg: str) -> None:
+    print(f"[bench-realtime {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    batches = [int(b) for b in str(args.batches).split(",") if b.strip()]
+    modes = [m.strip() for m in str(args.modes).split(",") if m.strip()]
+    if not batches or min(batches) < 1:
+        raise ValueError(f"--batches must be positive integers, got {args.batches!r}")
+    if not modes or any(m not in ("map", "vmap") for m in modes):
+        raise ValueError(f"--modes must be a comma-separated subset of map,vmap, got {args.modes!r}")
+    if args.frames < 2 or args.particles < 1 or args.iterations < 1 or args.repeats < 1:
+        raise ValueError("--frames must be >= 2; --particles, --iterations, --repeats >= 1")
+    import jax
+
+    jax.config.update("jax_enable_x64", not args.float32)
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxplan
+    from jaxplan import provenance, realtime, scenarios
+
+    robot = jaxplan.irb120()
+    one = scenarios.paper_task(seed=0, robot=robot)
+    config = realtime.Config(num_frames=args.frames, num_particles=args.particles,
+                             archive_size=args.particles, num_iterations=args.iterations)
+    template = realtime._template_problem(robot, one, config, one.num_obstacles)
+    rows = []
+    for B in batches:
+        batch = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (B,) + jnp.shape(x)), one)
+        keys = jax.random.split(jax.random.PRNGKey(0), B)
+        for mode in modes:
+            vec = mode == "vmap"
+            t0 = time.perf_counter()
+            compiled = realtime._jit_batch.lower(keys, batch, config, robot, template, vec).compile()
+            compile_s = time.perf_counter() - t0
+            times = []
+            for _ in range(args.repeats + 1):  # the first run warms up
+                t = time.perf_counter()
+                trace = compiled(keys, batch, config, robot, template)
+                jax.block_until_ready(trace.frames.t)
+                times.append(time.perf_counter() - t)
+            run_s = float(np.median(times[1:]))
+            f = trace.frames
+            decided = np.asarray(f.replanned) | np.asarray(f.fallback)
+            row = {"mode": mode, "batch": B, "compile_s": compile_s, "run_s": run_s,
+                   "scenario_frames_per_s": B * args.frames / run_s,
+                   "ms_per_frame_per_scenario": 1000.0 * run_s / (B * args.frames),
+                   "decisions_per_run": float(decided.sum(axis=-1).mean())}
+            rows.append(row)
+            _log(f"{mode:>4} B={B:<5} compile {compile_s:6.1f} s  run {run_s:7.3f} s  "
+                 f"{row['scenario_frames_per_s']:9.1f} scenario-frames/s  "
+                 f"({row['decisions_per_run']:.1f} re-plan/fallback frames per run)")
+    cfg = {k: v for k, v in vars(args).items() if not k.startswith("_") and k != "command"}
+    provenance.write_json(args.out, {"rows": rows, "provenance": provenance.metadata(cfg, seed=0)})
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    from jaxplan.cli import main
+
+    sys.exit(main(["bench-realtime", *sys.argv[1:]]))
