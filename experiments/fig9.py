@@ -252,15 +252,23 @@ def markdown(summary: dict, cmd: str, results: dict) -> str:
     digests = {n: sorted({c.get("provenance", {}).get("jaxplan_source_sha256_16", "not recorded") for c in r["runs"]})
                for n, r in results.items()}
     commits = sorted({c.get("provenance", {}).get("git_commit") or "?" for r in results.values() for c in r["runs"]})
-    L += ["Code versions: the strategies were run in separate processes while the library was still changing; "
-          f"git commits {commits}; jaxplan source digests per strategy {digests}. Rerun the command above on one "
-          "version before comparing strategies closely.", ""]
-    bad = [f"{n}: {s['collision_runs']} / {s['n']} runs with MuJoCo contacts" for n, s in summary["strategies"].items()
-           if s["collision_runs"]]
+    all_digests = sorted({d for ds in digests.values() for d in ds})
+    if len(all_digests) == 1:
+        L += [f"Code version: every run used the same jaxplan sources (digest {all_digests[0]}); git commit(s) "
+              f"recorded {commits}.", ""]
+    else:
+        L += ["Code versions: the strategies were run while the library was changing; "
+              f"git commits {commits}; jaxplan source digests per strategy {digests}. Rerun the command above on one "
+              "version before comparing strategies closely.", ""]
+    kf = {n: st for n, st in summary["strategies"].items() if n.startswith("kf+")}
+    bad = [f"{n}: {st['collision_runs']} / {st['n']} runs with MuJoCo contacts" for n, st in kf.items()
+           if st["collision_runs"]]
+    late = [f"{n}: {st['n'] - st['arrived_runs']} / {st['n']}" for n, st in kf.items() if st["arrived_runs"] < st["n"]]
     if bad:
         L += ["**Not yet met:** issue 6 asks for zero contacts with the KF strategies; measured (not tuned): "
-              + "; ".join(bad) + ". No KF run reached the goal within the run; they stop (fallback) and "
-              "re-plan many times while the hand is near.", ""]
+              + "; ".join(bad) + ".", ""]
+    if late:
+        L += ["KF runs that did not reach the goal within the run: " + "; ".join(late) + ".", ""]
     L += ["## Does the prediction matter? (KF vs static, both R2SMMOPSO)", ""]
     cases = summary["prediction_cases"]
     if cases:

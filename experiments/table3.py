@@ -86,12 +86,17 @@ def enable_compile_cache() -> None:
 
 
 def source_digest() -> str:
-    """SHA-256 (first 16 hex) of the jaxplan sources as imported (the commit may be -dirty)."""
+    """SHA-256 (first 16 hex) of the jaxplan sources as imported (the commit may be -dirty).
+
+    ``jaxplan/cli.py`` is left out: it only registers and dispatches subcommands (adding one must
+    not invalidate every finished chunk)."""
     import hashlib  # noqa: PLC0415
 
     root = Path(jaxplan.__file__).resolve().parent
     h = hashlib.sha256()
     for f in sorted(root.rglob("*.py")):
+        if f.relative_to(root).as_posix() == "cli.py":
+            continue
         h.update(str(f.relative_to(root)).encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
@@ -100,9 +105,14 @@ def source_digest() -> str:
 _SOURCE_DIGEST = source_digest()
 
 
+_GIT_COMMIT = provenance.git_commit()  # at import, like the digest: a commit made mid-run must not relabel chunks
+
+
 def chunk_provenance(cfg_d: dict, seed: int) -> dict:
-    """:func:`jaxplan.provenance.metadata` plus the digest of the jaxplan sources imported."""
-    return provenance.metadata(cfg_d, seed) | {"jaxplan_source_sha256_16": _SOURCE_DIGEST}
+    """:func:`jaxplan.provenance.metadata` plus the digest of the jaxplan sources imported (and the
+    commit as it was when they were imported)."""
+    return provenance.metadata(cfg_d, seed) | {"jaxplan_source_sha256_16": _SOURCE_DIGEST,
+                                               "git_commit": _GIT_COMMIT}
 
 
 def config_dict(cfg: realtime.Config) -> dict:
