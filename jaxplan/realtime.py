@@ -122,6 +122,10 @@ class Config:
                 raise ValueError(f"Config.{name} must be a positive integer, got {v}")
         if not (self.frame_rate > 0 and self.horizon > 0 and self.t_min > 0):
             raise ValueError("Config.frame_rate, horizon and t_min must be > 0")
+        for name in ("velocity_decay", "accel_decay", "sigma_cap"):
+            v = getattr(self, name)
+            if isinstance(v, (int, float, np.number)) and not float(v) >= 0:  # host numbers only
+                raise ValueError(f"Config.{name} must be >= 0 (1/s for the decays, m for sigma_cap), got {v}")
 
     def optimizer_params(self):
         return OPTIMIZERS[self.optimizer].Params() if self.opt is None else self.opt

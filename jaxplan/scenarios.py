@@ -196,8 +196,8 @@ def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, kind: str = "rea
       point, coming to rest on the floor.
 
     Raises:
-        ValueError: for a non-positive radius, duration or truth_dt, cross_fraction outside
-            (0, 1), or an unknown kind.
+        ValueError: for a non-positive radius, duration, truth_dt, reach_from or reach_s, a
+            negative dwell_s, cross_fraction outside (0, 1), or an unknown kind.
     """
     if kind not in ("reach", "line", "drop"):
         raise ValueError(f"kind must be 'reach', 'line' or 'drop', got {kind!r}")
@@ -207,6 +207,9 @@ def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, kind: str = "rea
         raise ValueError(f"duration and truth_dt must be > 0 (s), got {duration}, {truth_dt}")
     if not 0 < cross_fraction < 1:
         raise ValueError(f"cross_fraction must be in (0, 1), got {cross_fraction}")
+    if not (reach_from > 0 and reach_s > 0 and dwell_s >= 0):
+        raise ValueError(f"reach_from (m) and reach_s (s) must be > 0 and dwell_s (s) >= 0, got "
+                         f"{reach_from}, {reach_s}, {dwell_s}")
     robot = irb120() if robot is None else robot
     qs, qg = paper_task_configurations(robot)
     T_nom = nominal_duration(robot, qs, qg)

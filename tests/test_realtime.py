@@ -145,6 +145,10 @@ def test_bad_config_raises_value_error(crossing):
         realtime.Config(prediction="oracle")
     with pytest.raises(ValueError, match="num_frames"):
         realtime.Config(num_frames=0)
+    with pytest.raises(ValueError, match="velocity_decay"):
+        realtime.Config(velocity_decay=-1.0)
+    with pytest.raises(ValueError, match="sigma_cap"):
+        realtime.Config(sigma_cap=float("nan"))
     with pytest.raises(ValueError, match="frame_rate"):
         realtime.run(jax.random.PRNGKey(0), sc, realtime.Config(frame_rate=15.0))
 

@@ -73,3 +73,9 @@ def test_bad_input_raises_value_error(robot):
         scenarios.paper_task(cross_fraction=1.5, robot=robot)
     with pytest.raises(ValueError, match="n and max_obstacles"):
         scenarios.sample(jax.random.PRNGKey(0), 0)
+
+
+def test_bad_reach_raises_value_error(robot):
+    for kw in ({"reach_s": 0.0}, {"reach_from": -0.1}, {"dwell_s": -1.0}):
+        with pytest.raises(ValueError, match="reach_from"):
+            scenarios.paper_task(robot=robot, **kw)
