@@ -22,6 +22,10 @@ from jaxplan.robot import Robot, irb120
 from jaxplan.scenarios import Scenario, obstacle_state
 
 
+#: m/s: a robot closing faster than this on the obstacle it touches caused the contact
+APPROACH_TOL = 0.005
+
+
 class Trajectory(NamedTuple):
     """An executed motion sampled on a time grid: ``t (n,)`` s; ``q, qd, qdd, qddd (n, 6)``."""
 
@@ -46,6 +50,15 @@ class Report:
         energy_J: integral of |tau . qd| dt with tau from ``mj_inverse``.
         energy_per_joint_J: integral of sum_j |tau_j qd_j| dt.
         rate_hz: sampling rate of the check. num_samples.
+        robot_caused_contacts: contact samples where the robot's own motion was closing the
+            distance to the obstacle it touches faster than ``approach_tol`` (m/s) -- the
+            robot moving toward the person, in the sense of ISO/TS 15066 speed and separation
+            monitoring (:func:`classify_contact`).
+        obstacle_caused_contacts: the other contact samples (robot at rest or moving away:
+            the obstacle came to the robot).
+        max_approach_speed: the largest such robot closing speed over contact samples (m/s;
+            0 without contacts).
+        first_contact_t: time of the first contact sample (s; NaN without contacts).
     """
 
     contacts: int
@@ -61,9 +74,21 @@ class Report:
     energy_per_joint_J: float
     rate_hz: float
     num_samples: int
+    robot_caused_contacts: int = 0
+    obstacle_caused_contacts: int = 0
+    max_approach_speed: float = 0.0
+    first_contact_t: float = float("nan")
+
+    @property
+    def cause(self) -> str:
+        """``"none"``, ``"robot"`` (any robot-caused contact sample) or ``"obstacle"``."""
+        if self.contacts == 0:
+            return "none"
+        return "robot" if self.robot_caused_contacts > 0 else "obstacle"
 
     def to_dict(self) -> dict[str, Any]:
-        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(self).items()}
+        d = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(self).items()}
+        return d | {"cause": self.cause}
 
 
 def from_plan(plan: trajectory.Plan, rate_hz: float = 1000.0, t0: float = 0.0) -> Trajectory:
@@ -127,39 +152,67 @@ def _scene(robot: Robot, scenario: Scenario) -> _Scene:
                   obs_geoms)
 
 
-def _robot_obstacle_contacts(scene: _Scene, mask: np.ndarray) -> int:
-    """Robot-obstacle contacts in ``scene.data`` after ``mj_fwdPosition``."""
+def _contact_pairs(scene: _Scene, mask: np.ndarray) -> list[tuple[int, int]]:
+    """(robot geom, obstacle geom) of every robot-obstacle contact after ``mj_fwdPosition``."""
     robot_set = set(scene.robot_geoms)
     obs_set = set(g for k, g in enumerate(scene.obs_geoms) if mask[k])
     data = scene.data
-    hits = 0
+    pairs = []
     for c in range(data.ncon):
         g1, g2 = data.contact[c].geom1, data.contact[c].geom2
-        if (g1 in robot_set and g2 in obs_set) or (g2 in robot_set and g1 in obs_set):
-            hits += 1
-    return hits
+        if g1 in robot_set and g2 in obs_set:
+            pairs.append((g1, g2))
+        elif g2 in robot_set and g1 in obs_set:
+            pairs.append((g2, g1))
+    return pairs
 
 
-def _play(scene: _Scene, traj: Trajectory, p_obs: np.ndarray, mask: np.ndarray):
-    """Every sample: obstacles to their true positions, contacts, distances, inverse dynamics.
+def _approach_speed(scene: _Scene, q, qd, pairs, h: float = 1e-4) -> float:
+    """The robot's own closing speed (m/s, > 0 = toward) over the contact ``pairs`` at ``(q, qd)``:
+    ``-(d(q + h qd) - d(q)) / h`` with the obstacles held where they are (``mj_geomDistance``)."""
+    model, data = scene.model, scene.data
+    d0 = [mujoco.mj_geomDistance(model, data, rg, og, 10.0, None) for rg, og in pairs]
+    data.qpos[:] = q + h * qd
+    mujoco.mj_kinematics(model, data)
+    d1 = [mujoco.mj_geomDistance(model, data, rg, og, 10.0, None) for rg, og in pairs]
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    return max(-(b - a) / h for a, b in zip(d0, d1))
 
-    Returns:
-        ``(contacts, pairs, min_distance, power (n,), power_per_joint (n,))``.
-    """
+
+class _Play(NamedTuple):
+    contacts: int
+    pairs: int
+    robot_caused: int
+    max_approach: float
+    first_contact_t: float
+    min_distance: float
+    power: np.ndarray
+    power_joint: np.ndarray
+
+
+def _play(scene: _Scene, traj: Trajectory, p_obs: np.ndarray, mask: np.ndarray,
+          approach_tol: float) -> _Play:
+    """Every sample: obstacles to their true positions, contacts (classified by the robot's own
+    closing speed, :func:`classify_contact`), distances, inverse dynamics."""
     model, data, model_dyn, data_dyn = scene.model, scene.data, scene.model_dyn, scene.data_dyn
     n = traj.t.shape[0]
-    contacts = pairs = 0
-    min_dist = np.inf
-    power = np.empty(n)
-    power_joint = np.empty(n)
+    contacts = pairs = robot_caused = 0
+    max_approach, first_t, min_dist = 0.0, float("nan"), np.inf
+    power, power_joint = np.empty(n), np.empty(n)
     for i in range(n):
         data.qpos[:] = traj.q[i]
         for k in range(len(scene.obs_geoms)):
             data.mocap_pos[k] = p_obs[i, k] if mask[k] else (0.0, 0.0, -100.0)
         mujoco.mj_fwdPosition(model, data)
-        hits = _robot_obstacle_contacts(scene, mask)
-        contacts += hits > 0
-        pairs += hits
+        hits = _contact_pairs(scene, mask)
+        if hits:
+            speed = _approach_speed(scene, traj.q[i], traj.qd[i], hits)
+            contacts += 1
+            robot_caused += speed > approach_tol
+            max_approach = max(max_approach, speed)
+            first_t = traj.t[i] if contacts == 1 else first_t
+        pairs += len(hits)
         for k, og in enumerate(scene.obs_geoms):
             if mask[k]:
                 for rg in scene.robot_geoms:
@@ -169,11 +222,23 @@ def _play(scene: _Scene, traj: Trajectory, p_obs: np.ndarray, mask: np.ndarray):
         tau_qd = data_dyn.qfrc_inverse * traj.qd[i]
         power[i] = abs(tau_qd.sum())
         power_joint[i] = np.abs(tau_qd).sum()
-    return contacts, pairs, min_dist, power, power_joint
+    return _Play(contacts, pairs, robot_caused, max_approach, float(first_t), min_dist, power, power_joint)
+
+
+def classify_contact(approach_speed: float, approach_tol: float = APPROACH_TOL) -> str:
+    """``"robot"`` if the robot's own closing speed at a contact exceeds ``approach_tol`` (m/s),
+    else ``"obstacle"``.
+
+    The closing speed is the rate at which the robot's motion alone shrinks the distance to the
+    obstacle it touches (obstacles held still): ISO/TS 15066's speed and separation monitoring
+    counts the robot's speed toward the person; a robot at rest (speed 0) or moving away (< 0)
+    did not cause the contact -- the obstacle came to it.
+    """
+    return "robot" if approach_speed > approach_tol else "obstacle"
 
 
 def validate(trace_or_trajectory, scenario: Scenario, *, robot: Robot | None = None,
-             rate_hz: float = 1000.0, tol: float = 1e-6) -> Report:
+             rate_hz: float = 1000.0, tol: float = 1e-6, approach_tol: float = APPROACH_TOL) -> Report:
     """Play an executed motion in MuJoCo with the obstacles on their true paths.
 
     Args:
@@ -183,6 +248,8 @@ def validate(trace_or_trajectory, scenario: Scenario, *, robot: Robot | None = N
         robot: the robot (default IRB 120).
         rate_hz: sampling rate for Plans and Traces (default 1 kHz).
         tol: relative tolerance on the rate limits (numerical noise).
+        approach_tol: robot closing speed (m/s) above which a contact counts as robot-caused
+            (:func:`classify_contact`).
 
     Returns:
         A :class:`Report`.
@@ -191,7 +258,9 @@ def validate(trace_or_trajectory, scenario: Scenario, *, robot: Robot | None = N
     traj = _as_trajectory(trace_or_trajectory, rate_hz)
     mask = np.asarray(scenario.obstacle_mask)
     p_obs = np.asarray(obstacle_state(scenario, jnp.asarray(traj.t))[0], float)  # (n, O, 3)
-    contacts, pairs, min_dist, power, power_joint = _play(_scene(robot, scenario), traj, p_obs, mask)
+    played = _play(_scene(robot, scenario), traj, p_obs, mask, approach_tol)
+    contacts, pairs, min_dist, power, power_joint = (played.contacts, played.pairs, played.min_distance,
+                                                     played.power, played.power_joint)
 
     n = traj.t.shape[0]
     lo, hi = np.asarray(robot.q_min, float), np.asarray(robot.q_max, float)
@@ -206,4 +275,7 @@ def validate(trace_or_trajectory, scenario: Scenario, *, robot: Robot | None = N
         energy_J=float(np.trapezoid(power, traj.t)) if n > 1 else 0.0,
         energy_per_joint_J=float(np.trapezoid(power_joint, traj.t)) if n > 1 else 0.0,
         rate_hz=float(rate_hz), num_samples=int(n),
+        robot_caused_contacts=int(played.robot_caused),
+        obstacle_caused_contacts=int(played.contacts - played.robot_caused),
+        max_approach_speed=float(played.max_approach), first_contact_t=played.first_contact_t,
     )

@@ -66,3 +66,40 @@ def test_finite_difference_trajectory_and_bad_input(robot, nominal):
         sim.from_samples(np.zeros(3), np.zeros((3, 5)))
     with pytest.raises(ValueError, match="validate"):
         sim.validate(42, sc)
+
+
+def _static_obstacle(sc, point):
+    """``sc`` with its one obstacle held at ``point`` (m)."""
+    p = jnp.broadcast_to(jnp.asarray(point, sc.obstacle_p.dtype), sc.obstacle_p.shape)
+    return sc.__class__(**{**sc.__dict__, "obstacle_p": p, "obstacle_v": jnp.zeros_like(sc.obstacle_v)})
+
+
+def test_contact_cause_robot_moving_into_a_still_obstacle(robot, nominal):
+    sc, plan = nominal
+    traj = sim.from_plan(plan, 200.0)
+    mid = traj.q[traj.q.shape[0] // 2]
+    flange = np.asarray(jaxplan.kinematics.fk_positions(robot, jnp.asarray(mid)))[6]
+    rep = sim.validate(plan, _static_obstacle(sc, flange), robot=robot, rate_hz=200.0)
+    assert rep.contacts > 0 and rep.cause == "robot"
+    assert rep.robot_caused_contacts > 0 and rep.max_approach_speed > 0.05
+    assert rep.robot_caused_contacts + rep.obstacle_caused_contacts == rep.contacts
+    assert 0.0 < rep.first_contact_t < float(plan.duration)
+
+
+def test_contact_cause_obstacle_coming_to_a_robot_at_rest(robot, nominal):
+    sc, _ = nominal
+    q = np.asarray(sc.q_start)
+    n = 201
+    t = np.linspace(0.0, 2.0, n)
+    rest = sim.Trajectory(t, np.tile(q, (n, 1)), *(np.zeros((n, 6)) for _ in range(3)))
+    flange = np.asarray(jaxplan.kinematics.fk_positions(robot, jnp.asarray(q)))[6]
+    # the obstacle moves in a straight line through the resting flange (truth from paper_task's grid)
+    ts = np.arange(sc.obstacle_p.shape[0]) * sc.truth_dt
+    path = flange + np.outer(ts - 1.0, [0.3, 0.0, 0.0])
+    moving = sc.__class__(**{**sc.__dict__, "obstacle_p": jnp.asarray(path[:, None, :]),
+                             "obstacle_v": jnp.broadcast_to(jnp.asarray([0.3, 0.0, 0.0]), sc.obstacle_v.shape)})
+    rep = sim.validate(rest, moving, robot=robot)
+    assert rep.contacts > 0 and rep.cause == "obstacle"
+    assert rep.robot_caused_contacts == 0 and rep.max_approach_speed == pytest.approx(0.0, abs=1e-9)
+    assert sim.classify_contact(0.0) == "obstacle" and sim.classify_contact(0.1) == "robot"
+    assert sim.validate(rest, _static_obstacle(sc, flange + 5.0), robot=robot).cause == "none"
