@@ -8,6 +8,7 @@ Each study runs ``jaxplan.scenarios.paper_task(seed=s)`` through ``jaxplan.realt
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import time
 
@@ -15,6 +16,7 @@ import jaxplan  # noqa: F401  (sets XLA flags before jax)
 import jax
 import numpy as np
 
+from experiments import _args
 from jaxplan import metrics, provenance, realtime, scenarios, sim
 
 
@@ -33,10 +35,38 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, seeds: int = 20) -> None:
     p.add_argument("--sim-rate", type=float, default=1000.0, help="MuJoCo check rate (Hz)")
 
 
+def at_least(option: str, value, lo: int) -> int:
+    """``value`` is an integer >= ``lo`` (ValueError naming ``option`` otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise ValueError(f"{option} must be an integer >= {lo}, got {value!r}")
+    return value
+
+
+def check_loop_arguments(args) -> None:
+    """Check the options of :func:`add_loop_arguments`, before any work (compile, computation).
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --seeds, --particles,
+            --archive, --iterations, --segments, --samples integers >= 1; --seed0 >= 0;
+            --frames and --horizon-points >= 2; --horizon (s) and --sim-rate (Hz) finite and
+            > 0, the MuJoCo check at least at the camera's 30 Hz.
+    """
+    for option in ("--seeds", "--particles", "--archive", "--iterations", "--segments", "--samples"):
+        _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
+    _args.nonneg_int("--seed0", args.seed0)
+    at_least("--frames", args.frames, 2)
+    at_least("--horizon-points", args.horizon_points, 2)
+    _args.positive_float("--horizon", args.horizon, "s")
+    _args.float_in("--sim-rate", args.sim_rate, 30.0, math.inf, "Hz")
+
+
 def loop_config(args, *, optimizer: str = "r2smmopso", prediction: str = "kf") -> realtime.Config:
-    """The :class:`jaxplan.realtime.Config` of the command line (every size passed explicitly)."""
-    if args.seeds < 1 or args.frames < 2:
-        raise ValueError("--seeds must be >= 1 and --frames >= 2")
+    """The :class:`jaxplan.realtime.Config` of the command line (every size passed explicitly).
+
+    Raises:
+        ValueError: an option out of range (:func:`check_loop_arguments`).
+    """
+    check_loop_arguments(args)
     return realtime.Config(
         optimizer=optimizer, prediction=prediction, frame_rate=30.0, num_frames=args.frames,
         horizon=args.horizon, horizon_points=args.horizon_points, num_particles=args.particles,

@@ -89,10 +89,24 @@ def _table(rows) -> str:
     return "\n".join(lines)
 
 
+def check_arguments(args: argparse.Namespace) -> list[int]:
+    """Check the options before any work; returns the batch sizes.
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --batches comma-separated
+            integers >= 1, --mj-loop-max >= 0, --out a file path in a writable folder.
+    """
+    from experiments import _args  # noqa: PLC0415
+    from experiments._timing import int_list  # noqa: PLC0415
+
+    batches = int_list("--batches", args.batches)
+    _args.nonneg_int("--mj-loop-max", args.mj_loop_max)
+    _args.out_file("--out", args.out)
+    return batches
+
+
 def run(args: argparse.Namespace) -> int:
-    batches = [int(b) for b in args.batches.split(",") if b.strip()]
-    if not batches or min(batches) < 1:
-        raise ValueError(f"--batches must be positive integers, got {args.batches!r}")
+    batches = check_arguments(args)
     import jax
 
     jax.config.update("jax_enable_x64", not args.float32)

@@ -153,13 +153,35 @@ def _fractions(split: dict) -> dict:
     return frac
 
 
+def _parts_folder(out) -> Path:
+    """The folder of the three part chunks beside ``--out``: ``<out without suffix>_parts``."""
+    parts = Path(out).with_suffix("")
+    return parts.with_name(parts.name + "_parts")
+
+
+def check_arguments(args: argparse.Namespace) -> tuple[list[int], list[int]]:
+    """Check the options before any work; returns ``(problem counts, node counts)``.
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --problems and --nodes
+            comma-separated integers >= 1; --particles, --split-problems, --plans, --dense and
+            --chunk integers >= 1, --seed >= 0; --out a file path in a writable folder, its
+            parts folder ``<out>_parts/`` a writable folder.
+    """
+    from experiments import _args  # noqa: PLC0415
+    from experiments._timing import int_list  # noqa: PLC0415
+
+    problem_counts, node_counts = int_list("--problems", args.problems), int_list("--nodes", args.nodes)
+    for option in ("--particles", "--split-problems", "--plans", "--dense", "--chunk"):
+        _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
+    _args.nonneg_int("--seed", args.seed)
+    _args.out_file("--out", args.out)
+    _args.out_dir("--out", _parts_folder(args.out))
+    return problem_counts, node_counts
+
+
 def run(args: argparse.Namespace) -> int:
-    problem_counts = [int(v) for v in args.problems.split(",") if v.strip()]
-    node_counts = [int(v) for v in args.nodes.split(",") if v.strip()]
-    if args.particles < 1 or not problem_counts or min(problem_counts) < 1:
-        raise ValueError("--particles and --problems must be positive integers")
-    if not node_counts or min(node_counts) < 1:
-        raise ValueError(f"--nodes must be positive integers, got {args.nodes!r}")
+    problem_counts, node_counts = check_arguments(args)
     jax.config.update("jax_enable_x64", not args.float32)
     robot = jaxplan.irb120()
     base = scenarios.example_problem(robot)
@@ -170,8 +192,7 @@ def run(args: argparse.Namespace) -> int:
         "split_s": {**common, "split_problems": args.split_problems},
         "quadrature": {**common, "plans": args.plans, "nodes": node_counts, "dense": args.dense},
     }
-    parts = Path(args.out).with_suffix("")
-    parts = parts.with_name(parts.name + "_parts")
+    parts = _parts_folder(args.out)
 
     def part(name, compute):  # one chunk per part: reused when config, seed and sources match
         return _chunks.load_or_compute(parts / f"{name}.json", parts_config[name], args.seed, compute,

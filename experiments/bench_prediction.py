@@ -86,14 +86,27 @@ def _kf(args, sizes, key) -> dict:
     return out
 
 
-def _lstm(args, key) -> dict:
-    """LSTM latency: one 30-frame window, and a batch of 1000."""
+def _weights(args, key) -> tuple:
+    """``(params, config)`` of --lstm-weights, or random weights of the default shape if missing.
+
+    Raises:
+        ValueError: naming --lstm-weights when the file exists but is not an LSTM weights file.
+    """
     path = Path(args.lstm_weights)
-    if path.exists():
-        params, cfg, _ = lstm.load(path)
-    else:
+    if not path.exists():
         cfg = lstm.LSTMConfig()
-        params = lstm.init_params(key, cfg)
+        return lstm.init_params(key, cfg), cfg
+    try:
+        params, cfg, _ = lstm.load(path)
+    except Exception as err:  # noqa: BLE001 - whatever np.load makes of a file not from lstm.save
+        raise ValueError(f"--lstm-weights {path}: not an LSTM weights file written by lstm.save ({err})") from None
+    return params, cfg
+
+
+def _lstm(args, key, weights) -> dict:
+    """LSTM latency: one 30-frame window, and a batch of 1000 (``weights``: :func:`_weights`)."""
+    path = Path(args.lstm_weights)
+    params, cfg = weights
     one = jax.jit(lambda w: lstm.apply(params, cfg, w))
     many = jax.jit(jax.vmap(lambda w: lstm.apply(params, cfg, w)))
     w = 0.4 + 0.01 * jax.random.normal(key, (cfg.window, 3), jnp.float32)
@@ -127,13 +140,37 @@ def _arima(args) -> dict:
     return {"order": [2, 1, 0], "window": 60, "per_step_s": float(np.median(runs))}
 
 
+def check_arguments(args) -> list[int]:
+    """Check the options before any work; returns the obstacle counts.
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --obstacles comma-separated
+            integers >= 1; --frames, --forecast-points, --repeats, --arima-calls integers >= 1,
+            --seed >= 0; --horizon finite and > 0 (s); --lstm-weights a file if it exists;
+            --out a file path in a writable folder.
+    """
+    from experiments import _args  # noqa: PLC0415
+    from experiments._timing import int_list  # noqa: PLC0415
+
+    sizes = int_list("--obstacles", args.obstacles)
+    for option in ("--frames", "--forecast-points", "--repeats", "--arima-calls"):
+        _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
+    _args.nonneg_int("--seed", args.seed)
+    _args.positive_float("--horizon", args.horizon, "s")
+    weights = Path(args.lstm_weights)
+    if weights.exists() and not weights.is_file():
+        raise ValueError(f"--lstm-weights must be a weights file (or a missing path: random weights), "
+                         f"got {args.lstm_weights!r} (not a file)")
+    _args.out_file("--out", args.out)
+    return sizes
+
+
 def run(args) -> int:
-    sizes = [int(s) for s in args.obstacles.split(",") if s]
-    if not sizes or min(sizes) < 1 or args.frames < 1 or args.repeats < 1:
-        raise ValueError("--obstacles, --frames and --repeats must be positive")
+    sizes = check_arguments(args)
     key = jax.random.key(args.seed)
+    weights = _weights(args, key)  # a bad weights file fails here, before the KF benchmark
     out = _kf(args, sizes, key)
-    out["lstm"] = _lstm(args, key)
+    out["lstm"] = _lstm(args, key, weights)
     out["arima"] = _arima(args)
     config = {k: v for k, v in vars(args).items() if not k.startswith("_")}
     provenance.write_json(args.out, {"meta": provenance.metadata(config, args.seed,

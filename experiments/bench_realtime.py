@@ -38,15 +38,31 @@ def _log(msg: str) -> None:
     print(f"[bench-realtime {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
 
 
-def run(args: argparse.Namespace) -> int:
-    batches = [int(b) for b in str(args.batches).split(",") if b.strip()]
+def check_arguments(args: argparse.Namespace) -> tuple[list[int], list[str]]:
+    """Check the options before any work; returns ``(batches, modes)``.
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --batches comma-separated
+            integers >= 1, --modes a comma-separated subset of map,vmap, --frames an integer >= 2,
+            --particles, --iterations and --repeats >= 1, --out a file path in a writable folder.
+    """
+    from experiments import _args  # noqa: PLC0415
+    from experiments._loop_study import at_least  # noqa: PLC0415
+    from experiments._timing import int_list  # noqa: PLC0415
+
+    batches = int_list("--batches", args.batches)
     modes = [m.strip() for m in str(args.modes).split(",") if m.strip()]
-    if not batches or min(batches) < 1:
-        raise ValueError(f"--batches must be positive integers, got {args.batches!r}")
     if not modes or any(m not in ("map", "vmap") for m in modes):
         raise ValueError(f"--modes must be a comma-separated subset of map,vmap, got {args.modes!r}")
-    if args.frames < 2 or args.particles < 1 or args.iterations < 1 or args.repeats < 1:
-        raise ValueError("--frames must be >= 2; --particles, --iterations, --repeats >= 1")
+    at_least("--frames", args.frames, 2)
+    for option in ("--particles", "--iterations", "--repeats"):
+        _args.positive_int(option, getattr(args, option[2:]))
+    _args.out_file("--out", args.out)
+    return batches, modes
+
+
+def run(args: argparse.Namespace) -> int:
+    batches, modes = check_arguments(args)
     import jax
 
     jax.config.update("jax_enable_x64", not args.float32)

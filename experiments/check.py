@@ -71,9 +71,23 @@ def _lines(report, home, k, backend) -> list[str]:
     ]
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """Check the options before any work.
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --batch an integer >= 1,
+            --seed >= 0, --json (when given) a file path in a writable folder.
+    """
+    from experiments import _args  # noqa: PLC0415
+
+    _args.positive_int("--batch", args.batch)
+    _args.nonneg_int("--seed", args.seed)
+    if args.json:
+        _args.out_file("--json", args.json)
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.batch < 1:
-        raise ValueError(f"--batch must be >= 1, got {args.batch}")
+    check_arguments(args)
     import jax
 
     jax.config.update("jax_enable_x64", not args.float32)

@@ -42,9 +42,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+#: the files :func:`run` writes into --out (the figures and the animation unless skipped)
+OUTPUTS = ("summary.json", "trajectory.npz", "fig5.png", "fig8.png", "animation.gif")
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """Check every option before any work (compile, run, MuJoCo check).
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --frames an integer >= 2,
+            --particles and --iterations >= 1, --seed >= 0; --out a writable folder (not an
+            existing file, nor under one) in which none of :data:`OUTPUTS` is a folder.
+    """
+    from experiments import _args  # noqa: PLC0415
+    from experiments._loop_study import at_least  # noqa: PLC0415
+
+    at_least("--frames", args.frames, 2)
+    _args.positive_int("--particles", args.particles)
+    _args.positive_int("--iterations", args.iterations)
+    _args.nonneg_int("--seed", args.seed)
+    out = _args.out_dir("--out", args.out)
+    for name in OUTPUTS:
+        _args.out_file("--out", out / name)
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.frames < 2 or args.particles < 1 or args.iterations < 1:
-        raise ValueError("--frames must be >= 2, --particles and --iterations >= 1")
+    check_arguments(args)
     import jax
 
     jax.config.update("jax_enable_x64", True)

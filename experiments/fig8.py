@@ -22,10 +22,10 @@ import jaxplan  # noqa: F401  (sets XLA flags before jax)
 import jax.numpy as jnp
 import numpy as np
 
-from experiments import plots
+from experiments import _args, plots
 from experiments._log import log
-from experiments._loop_study import (add_loop_arguments, command_line, config_dict, loop_config, mission_metrics,
-                                     run_paper_task, start)
+from experiments._loop_study import (add_loop_arguments, check_loop_arguments, command_line, config_dict,
+                                     loop_config, mission_metrics, run_paper_task, start)
 from jaxplan import metrics, moo, provenance
 from jaxplan.robot import irb120
 
@@ -36,7 +36,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="results/fig8", help="output folder")
 
 
+#: the files :func:`run` writes into --out
+OUTPUTS = ("fig8.png", "fig5.png", "summary.json", "trajectory.npz")
+
+
+def check_arguments(args) -> None:
+    """Check every option before any work (compile, run).
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: the loop's options
+            (:func:`experiments._loop_study.check_loop_arguments`), --seed an integer >= 0,
+            --out a writable folder (not an existing file) in which none of :data:`OUTPUTS` is
+            a folder.
+    """
+    check_loop_arguments(args)
+    _args.nonneg_int("--seed", args.seed)
+    out = _args.out_dir("--out", args.out)
+    for name in OUTPUTS:
+        _args.out_file("--out", out / name)
+
+
 def run(args) -> int:
+    check_arguments(args)
     start()
     cfg = loop_config(args)
     cfg_d = config_dict(cfg)

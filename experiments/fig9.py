@@ -30,10 +30,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments import _chunks, plots
+from experiments import _args, _chunks, plots
 from experiments._log import Progress, log
-from experiments._loop_study import (add_loop_arguments, command_line, config_dict, fmt, fmt_mm, loop_config,
-                                     mission_metrics, run_paper_task, start)
+from experiments._loop_study import (add_loop_arguments, check_loop_arguments, command_line, config_dict, fmt,
+                                     fmt_mm, loop_config, mission_metrics, run_paper_task, start)
 from jaxplan import metrics, moo, provenance, realtime, scenarios
 from jaxplan.metrics import mean_std
 from jaxplan.robot import irb120
@@ -69,7 +69,7 @@ def _strategies(arg: str) -> list[str]:
     names = [s for s in arg.split(",") if s]
     bad = [s for s in names if s not in STRATEGIES]
     if bad or not names:
-        raise ValueError(f"--strategies: unknown {bad}; allowed {list(STRATEGIES)}")
+        raise ValueError(f"--strategies must be a comma-separated subset of {list(STRATEGIES)}, got {arg!r}")
     return names
 
 
@@ -152,9 +152,30 @@ def _write(args, names: list[str], seeds: list[int], results: dict, summary: dic
     return cmd
 
 
-def run(args) -> int:
-    start()
+def check_arguments(args) -> list[str]:
+    """Check every option before any work (compile, runs); returns the strategies' names.
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --strategies a
+            comma-separated subset of :data:`STRATEGIES`, --timed-seeds an integer >= 0, the
+            loop's options (:func:`experiments._loop_study.check_loop_arguments`); --out a
+            writable folder (not an existing file) where results.json, results.csv, fig9.png
+            are not folders; --md ('' = none) a file path in a writable folder.
+    """
     names = _strategies(args.strategies)
+    _args.nonneg_int("--timed-seeds", args.timed_seeds)
+    check_loop_arguments(args)
+    out = _args.out_dir("--out", args.out)
+    for name in ("results.json", "results.csv", "fig9.png"):
+        _args.out_file("--out", out / name)
+    if args.md:
+        _args.out_file("--md", args.md)
+    return names
+
+
+def run(args) -> int:
+    names = check_arguments(args)
+    start()
     robot = irb120(jnp.float64)
     out = Path(args.out)
     seeds = list(range(args.seed0, args.seed0 + args.seeds))

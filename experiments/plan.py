@@ -208,16 +208,30 @@ def build_problem(spec: dict, robot):
                                 t_max=t_max)
 
 
-def load_problem(path, robot) -> tuple:
-    """``(problem, spec, data)`` of a problem file: :func:`build_problem` of :func:`parse_problem`."""
+def read_problem(path):
+    """The JSON value of a problem file (host only, nothing compiled).
+
+    Raises:
+        ValueError: naming --problem and the file: it cannot be read (missing, a folder, no
+            permission), is not UTF-8 text, or is not valid JSON.
+    """
     try:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as err:
-        raise ValueError(f"--problem {path}: cannot read it ({err.strerror})") from None
+        raise ValueError(f"--problem {path}: cannot read it ({err.strerror or err})") from None
+    except UnicodeDecodeError as err:
+        raise ValueError(f"--problem {path}: not UTF-8 text ({err.reason})") from None
     try:
-        data = json.loads(text)
+        return json.loads(text)
     except json.JSONDecodeError as err:
         raise ValueError(f"--problem {path}: not valid JSON ({err})") from None
+
+
+def load_problem(path, robot, data=None) -> tuple:
+    """``(problem, spec, data)`` of a problem file: :func:`build_problem` of :func:`parse_problem`
+    (``data``: the file's JSON value if already read by :func:`read_problem`)."""
+    if data is None:
+        data = read_problem(path)
     spec = parse_problem(data, robot)
     return build_problem(spec, robot), spec, data
 
@@ -252,15 +266,27 @@ def plan_json(problem, solution, evaluation) -> dict:
     }
 
 
-def _check_sizes(args) -> None:
-    for flag, v, lo in (("--particles", args.particles, 1), ("--archive", args.archive, 1),
-                        ("--iterations", args.iterations, 0)):
-        if v < lo:
-            raise ValueError(f"{flag} must be >= {lo}, got {v}")
+def check_arguments(args) -> object:
+    """Check the options and read the problem file, before any work; returns its JSON value.
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --particles and --archive
+            integers >= 1, --iterations and --seed >= 0; --out a file path in a writable folder
+            (not an existing folder); --problem a readable JSON file (its fields are checked next,
+            by :func:`parse_problem`, before the planner is compiled).
+    """
+    from experiments import _args  # noqa: PLC0415
+
+    _args.positive_int("--particles", args.particles)
+    _args.positive_int("--archive", args.archive)
+    _args.nonneg_int("--iterations", args.iterations)
+    _args.nonneg_int("--seed", args.seed)
+    _args.out_file("--out", args.out)
+    return read_problem(args.problem)
 
 
 def run(args: argparse.Namespace) -> int:
-    _check_sizes(args)
+    data = check_arguments(args)
     import jax  # noqa: PLC0415
 
     jax.config.update("jax_enable_x64", not args.float32)
@@ -270,7 +296,7 @@ def run(args: argparse.Namespace) -> int:
     from jaxplan import moo, planner, provenance  # noqa: PLC0415
 
     robot = jaxplan.irb120()
-    problem, _, data = load_problem(args.problem, robot)
+    problem, _, data = load_problem(args.problem, robot, data)
     sizes = dict(num_particles=args.particles, archive_size=args.archive, num_iterations=args.iterations)
     x0 = jnp.asarray(planner.straight_line_x(problem), robot.dtype)[None]
     t0 = time.perf_counter()

@@ -79,22 +79,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="redraw figures/summary from results.json")
 
 
-def _check(args) -> list[str]:
-    models = [m for m in args.models.split(",") if m]
-    unknown = [m for m in models if m not in motion.MODELS]
-    if unknown or not models:
-        raise ValueError(f"--models: unknown {unknown}; allowed {list(motion.MODELS)}")
-    if args.n_traj < 1 or args.n_train < 1:
-        raise ValueError("--n-traj and --n-train must be >= 1")
-    if not (args.duration > 0 and args.rate > 0 and args.horizon > 0):
-        raise ValueError("--duration, --rate and --horizon must be > 0")
-    if args.seed == args.train_seed:
-        raise ValueError("--seed and --train-seed must differ (training must not see test data)")
-    if args.arima_every < 1 or args.arima_window < 8:
-        raise ValueError("--arima-every must be >= 1 and --arima-window >= 8")
-    return models
-
-
 # ------------------------------------------------------------------ data
 def _data(name: str, seed: int, n: int, ts, camera):
     """Truth (n, T, 3) and camera frames (n, T, 3) for model ``name`` (index-folded keys)."""
@@ -157,10 +141,8 @@ def _setup(args, models) -> dict:
     h_steps = int(round(args.horizon * args.rate))
     steps = (1, h_steps)
     camera = cam.kinect(rate_hz=args.rate, dropout_prob=args.dropout, latency_s=args.latency)
-    lstm_cfg = lstm.LSTMConfig(window=30, hidden=args.lstm_hidden, horizons=tuple(range(1, h_steps + 1)))
-    warm = max(lstm_cfg.window, args.arima_window) - 1
-    if warm + h_steps >= n_frames:
-        raise ValueError("--duration too short for the windows and the horizon")
+    lstm_cfg = _prediction_report.lstm_config(args)
+    warm = max(lstm_cfg.window, args.arima_window) - 1  # warm + h_steps < n_frames: checked
     frames_all = np.arange(warm, n_frames - h_steps)
     config = {k: v for k, v in vars(args).items() if not k.startswith("_")}
     config.update(models=models, steps=steps, warm_frames=int(warm), camera=camera)
@@ -216,10 +198,8 @@ def _arima_order(args, ctx, train, models):
         return None, {}
     from jaxplan.prediction import arima  # noqa: PLC0415 (optional statsmodels)
 
-    if args.arima_order != "auto":
-        order = tuple(int(v) for v in args.arima_order.split(","))
-        if len(order) != 3 or order[2] != 0:
-            raise ValueError("--arima-order must be p,d,0")
+    order = _prediction_report.arima_order(args.arima_order)
+    if order is not None:
         return order, {}
 
     def select() -> dict:
@@ -299,7 +279,7 @@ def _evaluate(args, ctx, models, jerk_std, lstm_params, arima_order) -> dict:
 
 
 def run(args) -> int:
-    models = _check(args)
+    models = _prediction_report.check_arguments(args, motion.MODELS)
     out = Path(args.out)
     if args.plot_only:
         res = provenance.read_json(out / "results.json")

@@ -30,10 +30,10 @@ import jaxplan  # noqa: F401  (sets XLA flags before jax)
 import jax.numpy as jnp
 import numpy as np
 
-from experiments import _chunks
+from experiments import _args, _chunks
 from experiments._log import Progress, log
-from experiments._loop_study import (add_loop_arguments, command_line, config_dict, fmt, fmt_mm,
-                                     loop_config, mission_metrics, run_paper_task, start)
+from experiments._loop_study import (add_loop_arguments, check_loop_arguments, command_line, config_dict, fmt,
+                                     fmt_mm, loop_config, mission_metrics, run_paper_task, start)
 from jaxplan import moo, objectives, planner, provenance, realtime, sim
 from jaxplan.metrics import mean_std
 from jaxplan.robot import irb120
@@ -287,7 +287,24 @@ def _print(summary: dict) -> None:
           f"jerk {fmt(*mi['S3_executed_jerk_rms'][:2])}, contact runs {mi['contact_runs']}/{summary['num_seeds']}")
 
 
+def check_arguments(args) -> None:
+    """Check every option before any work (compile, runs).
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: the loop's options
+            (:func:`experiments._loop_study.check_loop_arguments`); --out a writable folder (not
+            an existing file) where summary.json is not a folder; --md ('' = none) a file path
+            in a writable folder.
+    """
+    check_loop_arguments(args)
+    out = _args.out_dir("--out", args.out)
+    _args.out_file("--out", out / "summary.json")
+    if args.md:
+        _args.out_file("--md", args.md)
+
+
 def run(args) -> int:
+    check_arguments(args)
     start()
     cfg = loop_config(args)
     cfg_d = config_dict(cfg)

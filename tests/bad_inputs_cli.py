@@ -1,0 +1,188 @@
+"""Bad-input catalogue, area ``cli``: every subcommand's options and output paths.
+
+Each case runs ``jaxplan ARGV`` in this process and expects exit code 2 with one error line that
+names the option (``jaxplan CMD: error: ...``, no traceback). The checks run before any work, so
+each case takes well under a second: none compiles or runs anything. Cases that need an existing
+file or folder build it in a fresh temporary folder (``TMP`` in their argv).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from bad_inputs_common import Case, cli_rejects, flags
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = json.loads((ROOT / "docs" / "plan_example.json").read_text())
+
+
+def _in_tmp(name: str, argv: list[str], option: str, match: str | None = None, *,
+            files: dict[str, str] | None = None, folders: tuple[str, ...] = ()) -> Case:
+    """:func:`cli_rejects` with ``TMP`` in ``argv`` replaced by a fresh temporary folder holding
+    ``files`` (name -> text) and ``folders``."""
+
+    def check():
+        with tempfile.TemporaryDirectory() as tmp:
+            for sub in folders:
+                (Path(tmp) / sub).mkdir(parents=True)
+            for sub, text in (files or {}).items():
+                (Path(tmp) / sub).write_text(text)
+            cli_rejects(name, [a.replace("TMP", tmp) for a in argv], option, match).check()
+
+    return Case(name, check)
+
+
+def _problem(**change) -> str:
+    """The example problem file with some keys changed (None: removed), as JSON text."""
+    data = {k: v for k, v in {**EXAMPLE, **change}.items() if v is not None}
+    return json.dumps(data)
+
+
+def _plan(problem_text: str, name: str, option: str, match: str) -> Case:
+    return _in_tmp(f"cli/plan-{name}", ["plan", "--problem", "TMP/p.json", "--out", "TMP/plan.json"],
+                   option, match, files={"p.json": problem_text})
+
+
+LOOP = ["--out", "TMP/out", "--md", "TMP/t.md"]  # table3 / fig9 outputs inside the case's folder
+
+CASES = [
+    # demo: the two crashes after the work (FileExistsError after 50 s; /proc), then the sizes
+    _in_tmp("cli/demo-out-is-an-existing-file", ["demo", "--out", "TMP/f"], "--out", "existing file",
+            files={"f": "x"}),
+    cli_rejects("cli/demo-out-unwritable-proc", ["demo", "--out", "/proc/demo"], "--out", "not writable"),
+    _in_tmp("cli/demo-out-under-a-file", ["demo", "--out", "TMP/f/demo"], "--out", "not writable",
+            files={"f": "x"}),
+    _in_tmp("cli/demo-output-file-is-a-folder", ["demo", "--out", "TMP"], "--out", "existing folder",
+            folders=("summary.json",)),
+    _in_tmp("cli/demo-frames-1", ["demo", "--out", "TMP", "--frames", "1"], "--frames", ">= 2"),
+    _in_tmp("cli/demo-particles-0", ["demo", "--out", "TMP", "--particles", "0"], "--particles", ">= 1"),
+    _in_tmp("cli/demo-iterations-negative", ["demo", "--out", "TMP", "--iterations", "-3"], "--iterations", ">= 1"),
+    _in_tmp("cli/demo-seed-negative", ["demo", "--out", "TMP", "--seed", "-1"], "--seed", ">= 0"),
+    cli_rejects("cli/demo-optimizer-unknown", ["demo", "--optimizer", "pso"], "--optimizer", "invalid choice"),
+    cli_rejects("cli/demo-frames-not-an-integer", ["demo", "--frames", "ten"], "--frames", "invalid int"),
+    # table3 (the loop studies' shared options are checked once, in _loop_study)
+    _in_tmp("cli/table3-sim-rate-0", ["table3", *LOOP, "--sim-rate", "0"], "--sim-rate", r"\[30.0, inf\]"),
+    _in_tmp("cli/table3-sim-rate-nan", ["table3", *LOOP, "--sim-rate", "nan"], "--sim-rate", "finite"),
+    _in_tmp("cli/table3-seeds-0", ["table3", *LOOP, "--seeds", "0"], "--seeds", ">= 1"),
+    _in_tmp("cli/table3-seed0-negative", ["table3", *LOOP, "--seed0", "-2"], "--seed0", ">= 0"),
+    _in_tmp("cli/table3-frames-1", ["table3", *LOOP, "--frames", "1"], "--frames", ">= 2"),
+    _in_tmp("cli/table3-particles-0", ["table3", *LOOP, "--particles", "0"], "--particles", ">= 1"),
+    _in_tmp("cli/table3-horizon-0", ["table3", *LOOP, "--horizon", "0"], "--horizon", "> 0"),
+    _in_tmp("cli/table3-horizon-points-1", ["table3", *LOOP, "--horizon-points", "1"], "--horizon-points", ">= 2"),
+    _in_tmp("cli/table3-md-is-a-folder", ["table3", "--out", "TMP/out", "--md", "TMP/md"], "--md",
+            "existing folder", folders=("md",)),
+    _in_tmp("cli/table3-out-is-a-file", ["table3", "--out", "TMP/f", "--md", ""], "--out", "existing file",
+            files={"f": "x"}),
+    # fig8, fig9
+    _in_tmp("cli/fig8-segments-0", ["fig8", "--out", "TMP", "--segments", "0"], "--segments", ">= 1"),
+    _in_tmp("cli/fig8-seed-negative", ["fig8", "--out", "TMP", "--seed", "-1"], "--seed", ">= 0"),
+    _in_tmp("cli/fig8-out-is-a-file", ["fig8", "--out", "TMP/f"], "--out", "existing file", files={"f": "x"}),
+    _in_tmp("cli/fig9-strategy-unknown", ["fig9", *LOOP, "--strategies", "kf+pso"], "--strategies", "subset of"),
+    _in_tmp("cli/fig9-strategies-empty", ["fig9", *LOOP, "--strategies", ","], "--strategies", "subset of"),
+    _in_tmp("cli/fig9-timed-seeds-negative", ["fig9", *LOOP, "--timed-seeds", "-1"], "--timed-seeds", ">= 0"),
+    _in_tmp("cli/fig9-md-is-a-folder", ["fig9", "--out", "TMP/out", "--md", "TMP"], "--md", "existing folder"),
+    _in_tmp("cli/fig9-archive-0", ["fig9", *LOOP, "--archive", "0"], "--archive", ">= 1"),
+    # plan: the problem file (missing, not JSON, wrong shapes: docs/plan.md) and the plan file
+    cli_rejects("cli/plan-problem-missing", ["plan", "--problem", "/nonexistent/p.json", "--out", "/tmp/x.json"],
+                "--problem", "cannot read"),
+    _plan("{\"q_start\": [0, 0", "problem-not-json", "--problem", "not valid JSON"),
+    _plan("[1, 2, 3]", "problem-not-an-object", "problem", "must be a JSON object"),
+    _plan(_problem(q_start=[0.0] * 5), "q-start-5-angles", "problem.q_start", "6 numbers"),
+    _plan(_problem(obstacles=[{"center": [0.3, 0.1], "radius": 0.05}]), "obstacle-center-2d",
+          "problem.obstacles[0].center", "3 numbers"),
+    _plan(_problem(q_goal=None), "goal-missing", "q_goal", "exactly one of"),
+    _plan(_problem(num_segments=0), "num-segments-0", "problem.num_segments", ">= 1"),
+    _in_tmp("cli/plan-out-is-a-folder", ["plan", "--problem", "TMP/p.json", "--out", "TMP"], "--out",
+            "existing folder", files={"p.json": _problem()}),
+    _in_tmp("cli/plan-problem-is-a-folder", ["plan", "--problem", "TMP", "--out", "TMP/plan.json"], "--problem",
+            "cannot read"),
+    _in_tmp("cli/plan-iterations-negative", ["plan", "--problem", "TMP/p.json", "--out", "TMP/plan.json",
+                                             "--iterations", "-1"], "--iterations", ">= 0", files={"p.json": _problem()}),
+    _in_tmp("cli/plan-particles-0", ["plan", "--problem", "TMP/p.json", "--out", "TMP/plan.json",
+                                     "--particles", "0"], "--particles", ">= 1", files={"p.json": _problem()}),
+    # check, benchmarks
+    cli_rejects("cli/check-batch-0", ["check", "--batch", "0"], "--batch", ">= 1"),
+    cli_rejects("cli/check-seed-negative", ["check", "--seed", "-5"], "--seed", ">= 0"),
+    _in_tmp("cli/bench-core-mj-loop-max-negative", ["bench-core", "--mj-loop-max", "-1", "--out", "TMP/c.json"],
+            "--mj-loop-max", ">= 0"),
+    _in_tmp("cli/bench-evaluate-problems-empty", ["bench-evaluate", "--problems", ",", "--out", "TMP/e.json"],
+            "--problems", "integers >= 1"),
+    _in_tmp("cli/check-json-is-a-folder", ["check", "--batch", "2", "--json", "TMP"], "--json", "existing folder"),
+    _in_tmp("cli/bench-core-batches-not-integers", ["bench-core", "--batches", "1,x", "--out", "TMP/c.json"],
+            "--batches", "integers >= 1"),
+    _in_tmp("cli/bench-core-out-is-a-folder", ["bench-core", "--batches", "1", "--out", "TMP"], "--out",
+            "existing folder"),
+    _in_tmp("cli/bench-evaluate-nodes-0", ["bench-evaluate", "--nodes", "4,0", "--out", "TMP/e.json"],
+            "--nodes", "integers >= 1"),
+    _in_tmp("cli/bench-evaluate-chunk-0", ["bench-evaluate", "--chunk", "0", "--out", "TMP/e.json"],
+            "--chunk", ">= 1"),
+    _in_tmp("cli/bench-evaluate-parts-folder-is-a-file", ["bench-evaluate", "--out", "TMP/e.json"], "--out",
+            "existing file", files={"e_parts": "x"}),
+    _in_tmp("cli/bench-prediction-repeats-0", ["bench-prediction", "--repeats", "0", "--out", "TMP/p.json"],
+            "--repeats", ">= 1"),
+    _in_tmp("cli/bench-prediction-horizon-negative", ["bench-prediction", "--horizon", "-1", "--out", "TMP/p.json"],
+            "--horizon", "> 0"),
+    _in_tmp("cli/bench-prediction-weights-is-a-folder", ["bench-prediction", "--lstm-weights", "TMP",
+                                                         "--out", "TMP/p.json"], "--lstm-weights", "not a file"),
+    _in_tmp("cli/bench-prediction-weights-not-a-weights-file", ["bench-prediction", "--lstm-weights", "TMP/w.npz",
+                                                                "--out", "TMP/p.json"], "--lstm-weights",
+            "not an LSTM weights file", files={"w.npz": "junk"}),
+    _in_tmp("cli/bench-realtime-repeats-0", ["bench-realtime", "--repeats", "0", "--out", "TMP/r.json"],
+            "--repeats", ">= 1"),
+    _in_tmp("cli/bench-realtime-mode-unknown", ["bench-realtime", "--modes", "map,pmap", "--out", "TMP/r.json"],
+            "--modes", "subset of map,vmap"),
+    # prediction (Fig. 7)
+    _in_tmp("cli/prediction-dropout-above-1", ["prediction", "--out", "TMP", "--dropout", "1.5"], "--dropout",
+            r"\[0, 1\)"),
+    _in_tmp("cli/prediction-model-unknown", ["prediction", "--out", "TMP", "--models", "cv,teleport"], "--models",
+            "subset of"),
+    _in_tmp("cli/prediction-same-seeds", ["prediction", "--out", "TMP", "--seed", "3", "--train-seed", "3"],
+            "--train-seed", "must differ"),
+    _in_tmp("cli/prediction-horizon-under-a-frame", ["prediction", "--out", "TMP", "--horizon", "0.001"],
+            "--horizon", "half a frame"),
+    _in_tmp("cli/prediction-duration-too-short", ["prediction", "--out", "TMP", "--duration", "1"],
+            "--duration", "cover the windows"),
+    _in_tmp("cli/prediction-arima-order-bad", ["prediction", "--out", "TMP", "--arima-order", "2,1"],
+            "--arima-order", "p,d,0"),
+    _in_tmp("cli/prediction-jerk-grid-bad", ["prediction", "--out", "TMP", "--jerk-grid", "1,-2"],
+            "--jerk-grid", "> 0"),
+    _in_tmp("cli/prediction-rate-0", ["prediction", "--out", "TMP", "--rate", "0"], "--rate", "> 0"),
+    _in_tmp("cli/prediction-latency-beyond-the-run", ["prediction", "--out", "TMP", "--latency", "20"],
+            "--latency", r"\[0.0, 10.0\]"),
+    _in_tmp("cli/prediction-lstm-weights-not-a-weights-file", ["prediction", "--out", "TMP", "--no-arima",
+                                                               "--lstm-weights", "TMP/w.npz"], "--lstm-weights",
+            "not an LSTM weights file", files={"w.npz": "junk"}),
+    _in_tmp("cli/prediction-lstm-weights-missing", ["prediction", "--out", "TMP", "--no-arima",
+                                                    "--lstm-weights", "TMP/none.npz"], "--lstm-weights",
+            "not found"),
+]
+
+
+def _defaults_pass():
+    """The counterpart: every command's defaults pass its checks (from the repository root)."""
+    from jaxplan import cli
+
+    from experiments import _prediction_report
+    from jaxplan.prediction import motion
+
+    extra = {"plan": ["--problem", "docs/plan_example.json", "--out", "plan_out.json"]}
+    here = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        for name, module in cli.COMMANDS.items():
+            if name in ("abc-study", "uf-comparison", "bench-moo"):  # area of their own owner
+                continue
+            args = cli.build_parser(name).parse_args([name, *extra.get(name, [])])
+            if name == "prediction":
+                _prediction_report.check_arguments(args, motion.MODELS)
+            else:
+                importlib.import_module(module).check_arguments(args)
+    finally:
+        os.chdir(here)
+
+
+CASES.append(flags("cli/defaults-pass-every-check", _defaults_pass))
