@@ -173,9 +173,9 @@ def _defaults_pass():
     here = os.getcwd()
     os.chdir(ROOT)
     try:
-        for name, module in cli.COMMANDS.items():
-            if name in ("abc-study", "uf-comparison", "bench-moo"):  # area of their own owner
-                continue
+        for name in ("demo", "plan", "check", "bench-core", "bench-evaluate", "prediction", "bench-prediction",
+                     "bench-realtime", "table3", "fig8", "fig9"):
+            module = cli.COMMANDS[name]
             args = cli.build_parser(name).parse_args([name, *extra.get(name, [])])
             if name == "prediction":
                 _prediction_report.check_arguments(args, motion.MODELS)
