@@ -122,13 +122,49 @@ def _flat(robot: Robot, q) -> tuple[Array, tuple[int, ...]]:
     return q.reshape((-1, NUM_JOINTS)), q.shape[:-1]
 
 
+def obstacle_fill(obstacles: Obstacles) -> Array:
+    """The distance every robot capsule gets to each obstacle whose numbers are not ordinary.
+
+    The rules for non-finite obstacle data (traced: values are never rejected, they decide):
+
+    * masked (padding): ``+inf``, whatever its numbers (NaN included) -- the only obstacles
+      ignored;
+    * unknown: an unmasked obstacle with a NaN in ``a``, ``b`` or ``radius``, or a non-finite
+      radius, or a capsule with an infinite end point whose two ends differ (an unbounded
+      capsule): ``-inf`` (unknown = in contact, unsafe);
+    * infinitely far: an unmasked sphere (``a == b``) at an infinite position (no NaN) with a
+      finite radius: ``+inf``, so the minimum is that of the other obstacles;
+    * ordinary (finite ends and radius): NaN here, meaning "computed" (:func:`distances`).
+
+    Args:
+        obstacles: ``O`` obstacles (fields ``(O, 3)``, ``(O,)``).
+
+    Returns:
+        ``(O,)``: ``+inf``, ``-inf``, or NaN where the distance is computed.
+    """
+    a, b, r = obstacles.a, obstacles.b, obstacles.radius
+    nan_any = jnp.any(jnp.isnan(a) | jnp.isnan(b), axis=-1) | jnp.isnan(r)
+    inf_any = jnp.any(jnp.isinf(a) | jnp.isinf(b), axis=-1)
+    sphere = jnp.all(a == b, axis=-1)
+    unknown = nan_any | ~jnp.isfinite(r) | (inf_any & ~sphere)
+    far = inf_any & ~unknown
+    fill = jnp.where(unknown, -jnp.inf, jnp.where(far, jnp.inf, jnp.nan))
+    return jnp.where(obstacles.mask, fill, jnp.inf).astype(jnp.result_type(r, float))
+
+
 def distances(robot: Robot, q, obstacles: Obstacles) -> Array:
     """Signed distance of every robot capsule to every obstacle.
+
+    Non-finite obstacle data follow :func:`obstacle_fill`: masked entries give +inf; an unmasked
+    obstacle with a NaN (end point or radius) or a non-finite radius gives -inf (unknown = in
+    contact); a sphere at an infinite position (no NaN, finite radius) gives +inf (infinitely
+    far). The gradient with respect to ``q`` stays finite: such obstacles never enter the
+    arithmetic (double ``where``).
 
     Args:
         robot: the robot model.
         q: ``(..., 6)`` rad.
-        obstacles: ``O`` obstacles (masked entries give +inf).
+        obstacles: ``O`` obstacles.
 
     Returns:
         ``(..., C, O)`` m, negative where a capsule penetrates an obstacle.
@@ -137,12 +173,18 @@ def distances(robot: Robot, q, obstacles: Obstacles) -> Array:
         raise ValueError(f"obstacles must be a jaxplan.envelope.Obstacles, got {type(obstacles).__name__}")
     qf, batch = _flat(robot, q)
     dtype = qf.dtype
+    oa, ob, orad = (x.astype(dtype) for x in (obstacles.a, obstacles.b, obstacles.radius))
+    fill = obstacle_fill(Obstacles(a=oa, b=ob, radius=orad, mask=obstacles.mask))
+    use = jnp.isnan(fill)  # the obstacles whose distance is computed
+    # double where: the others are replaced by a harmless sphere, so no NaN/inf enters the
+    # arithmetic (values or gradients)
+    oa, ob = (jnp.where(use[:, None], x, 0.0) for x in (oa, ob))
+    orad = jnp.where(use, orad, 0.0)
 
     def one(qi):
         a, b, r = capsules_world(robot, qi)
-        d = _pairwise(a, b, r.astype(dtype), obstacles.a.astype(dtype), obstacles.b.astype(dtype),
-                      obstacles.radius.astype(dtype))
-        return jnp.where(obstacles.mask[None, :], d, jnp.inf)
+        d = _pairwise(a, b, r.astype(dtype), oa, ob, orad)
+        return jnp.where(use[None, :], d, fill[None, :])
 
     out = jax.vmap(one)(qf)
     return out.reshape(batch + out.shape[1:])
@@ -154,10 +196,14 @@ def clearance(robot: Robot, q, obstacles: Obstacles) -> Array:
     Args:
         robot: the robot model.
         q: ``(..., 6)`` rad.
-        obstacles: ``O`` obstacles; masked ones are ignored.
+        obstacles: ``O`` obstacles; masked ones, and only they, are ignored.
 
     Returns:
         ``(...,)`` m; +inf when there is no (unmasked) obstacle; negative = penetration depth.
+        Non-finite data (:func:`obstacle_fill`): an unmasked obstacle with any NaN, or a
+        non-finite radius, makes it ``-inf`` (unknown = in contact: unsafe); a sphere at
+        +-inf with a finite radius is infinitely far (+inf), so the minimum is that of the
+        finite obstacles. Never NaN for a finite ``q``.
     """
     d = distances(robot, q, obstacles)
     return jnp.min(d, axis=(-2, -1), initial=jnp.inf)
