@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplan._checks import bad_value
 from jaxplan._pytree import static_field
 from jaxplan import kinematics, planner, trajectory
 from jaxplan.envelope import Obstacles, self_clearance
@@ -221,11 +222,14 @@ def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, kind: str = "rea
       point, coming to rest on the floor.
 
     Raises:
-        ValueError: for a non-positive radius, duration, truth_dt, reach_from or reach_s, a
-            negative dwell_s, cross_fraction outside (0, 1), or an unknown kind.
+        ValueError: naming the argument: a radius, duration, truth_dt, reach_from or reach_s
+            that is not finite and > 0, ``truth_dt > duration``, a dwell_s that is not finite
+            and >= 0, cross_fraction outside (0, 1), a speed that is not a (lo, hi) pair with
+            0 < lo <= hi, a seed that is not an int, an unknown kind, or a camera / robot of
+            the wrong type.
     """
-    _check_paper_task(kind, obstacle_radius, duration, truth_dt, cross_fraction, reach_from,
-                      reach_s, dwell_s)
+    _check_paper_task(seed, kind, camera, robot, speed, duration, truth_dt, obstacle_radius=obstacle_radius,
+                      cross_fraction=cross_fraction, reach_from=reach_from, reach_s=reach_s, dwell_s=dwell_s)
     robot = irb120() if robot is None else robot
     qs, qg = paper_task_configurations(robot)
     t_cross, point = _crossing(robot, qs, qg, cross_fraction)
@@ -248,20 +252,31 @@ def paper_task(*, seed: int = 0, obstacle_radius: float = 0.06, kind: str = "rea
     )
 
 
-def _check_paper_task(kind, obstacle_radius, duration, truth_dt, cross_fraction, reach_from,
-                      reach_s, dwell_s) -> None:
-    """The ValueErrors of :func:`paper_task`."""
+def _check_paper_task(seed, kind, camera, robot, speed, duration, truth_dt, **numbers) -> None:  # its ValueErrors
     if kind not in ("reach", "line", "drop"):
-        raise ValueError(f"kind must be 'reach', 'line' or 'drop', got {kind!r}")
-    if not obstacle_radius > 0:
-        raise ValueError(f"obstacle_radius must be > 0 (m), got {obstacle_radius}")
-    if not (duration > 0 and truth_dt > 0):
-        raise ValueError(f"duration and truth_dt must be > 0 (s), got {duration}, {truth_dt}")
-    if not 0 < cross_fraction < 1:
-        raise ValueError(f"cross_fraction must be in (0, 1), got {cross_fraction}")
-    if not (reach_from > 0 and reach_s > 0 and dwell_s >= 0):
-        raise ValueError(f"reach_from (m) and reach_s (s) must be > 0 and dwell_s (s) >= 0, got "
-                         f"{reach_from}, {reach_s}, {dwell_s}")
+        raise bad_value("kind", kind, "'reach', 'line' or 'drop'")
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise bad_value("seed", seed, "an integer (the PRNG seed)")
+    r = "; reach_from (m) and reach_s (s) > 0, dwell_s (s) >= 0"  # one rule for the three
+    for name, lo_open, hi, unit in (("obstacle_radius", True, None, "m"), ("cross_fraction", True, 1.0, ""),
+                                    ("reach_from", True, None, "m" + r), ("reach_s", True, None, "s" + r),
+                                    ("dwell_s", False, None, "s" + r)):
+        camera_mod._number(name, numbers[name], 0.0, lo_open, hi, unit)
+    camera_mod._check_pair("speed", speed, 0.0, True, None, "m/s")
+    _check_common(duration, truth_dt, camera, robot)
+
+
+def _check_common(duration, truth_dt, camera, robot) -> None:
+    """The checks paper_task and sample share: ``duration`` and ``truth_dt`` (s) finite, > 0, two
+    truth samples at least; ``camera`` and ``robot`` None or of their types."""
+    camera_mod._number("duration", duration, 0.0, True, unit="s")
+    camera_mod._number("truth_dt", truth_dt, 0.0, True, unit="s")
+    if not truth_dt <= duration:
+        raise bad_value("truth_dt", truth_dt, f"<= duration = {duration} (s; two truth samples at least)")
+    if camera is not None and not isinstance(camera, camera_mod.Camera):
+        raise bad_value("camera", type(camera), "None or a jaxplan.prediction.camera.Camera")
+    if robot is not None and not isinstance(robot, Robot):
+        raise bad_value("robot", type(robot), "None or a jaxplan Robot")
 
 
 def _crossing(robot: Robot, qs, qg, cross_fraction: float):
@@ -322,12 +337,12 @@ def sample(key, n: int, *, max_obstacles: int = 3, duration: float = 12.0, truth
     ``noise_scale`` and dropout probability in ``dropout``.
 
     Raises:
-        ValueError: for ``n < 1``, ``max_obstacles < 1`` or bad ranges.
+        ValueError: naming the argument: ``key`` not a PRNG key; ``n``, ``max_obstacles`` not ints
+            >= 1; ``duration``, ``truth_dt`` not finite and > 0 (or ``truth_dt > duration``);
+            ``radius``, ``noise_scale`` not finite (lo, hi) pairs with 0 < lo <= hi; ``dropout``
+            not one with 0 <= lo <= hi < 1; a robot of the wrong type.
     """
-    if n < 1 or max_obstacles < 1:
-        raise ValueError(f"n and max_obstacles must be >= 1, got {n}, {max_obstacles}")
-    if not (0 < radius[0] <= radius[1]) or not (0 < noise_scale[0] <= noise_scale[1]) or not (0 <= dropout[0] <= dropout[1] < 1):
-        raise ValueError("radius, noise_scale must be 0 < lo <= hi; dropout 0 <= lo <= hi < 1")
+    _check_sample(key, n, max_obstacles, duration, truth_dt, radius, noise_scale, dropout, robot)
     robot = irb120() if robot is None else robot
     ts = _truth_grid(duration, truth_dt).astype(robot.dtype)
     base_cam = camera_mod.kinect(dtype=robot.dtype)
@@ -367,6 +382,17 @@ def sample(key, n: int, *, max_obstacles: int = 3, duration: float = 12.0, truth
     qs, qg, p, v, r, mask, cam = jax.jit(jax.vmap(one))(jax.random.split(key, n))
     return Scenario(q_start=qs, q_goal=qg, obstacle_p=p, obstacle_v=v, obstacle_radius=r,
                     obstacle_mask=mask, camera=cam, truth_dt=truth_dt, name="random")
+
+
+def _check_sample(key, n, max_obstacles, duration, truth_dt, radius, noise_scale, dropout, robot) -> None:
+    camera_mod._check_key("key", key)
+    for name, v in (("n", n), ("max_obstacles", max_obstacles)):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise bad_value(name, v, "an integer >= 1 (n and max_obstacles count scenarios and obstacles)")
+    camera_mod._check_pair("radius", radius, 0.0, True, None, "m")
+    camera_mod._check_pair("noise_scale", noise_scale, 0.0, True, None, "factor on the camera noise")
+    camera_mod._check_pair("dropout", dropout, 0.0, False, 1.0, "a probability")
+    _check_common(duration, truth_dt, None, robot)
 
 
 def index(batch: Scenario, i: int) -> Scenario:

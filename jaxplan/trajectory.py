@@ -29,6 +29,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+from jaxplan._checks import finite, floating_or_int, in_range
 from jaxplan.robot import Robot
 
 Array = jax.Array
@@ -138,11 +139,48 @@ def from_knots(q, qd, qdd, durations) -> Plan:
 
     Returns:
         The :class:`Plan`; C2 at every via since both segments meeting there use its state.
+
+    Raises:
+        ValueError: shapes that do not fit (always: static) or, where concrete, durations that
+            are not finite and > 0.
     """
     q, qd, qdd = jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd)
+    if q.ndim != 2 or q.shape[0] < 2:
+        raise ValueError(f"from_knots: q must have shape (K+1, J) with K >= 1, got shape {q.shape}")
+    for name, v in (("qd", qd), ("qdd", qdd)):
+        if v.shape != q.shape:
+            raise ValueError(f"from_knots: {name} must have the shape of q {q.shape}, got shape {v.shape}")
+    _check_durations("from_knots: durations", durations, q.shape[0] - 1)
     durations = jnp.asarray(durations, dtype=q.dtype)
     coeffs = quintic_coeffs(durations, q[:-1], qd[:-1], qdd[:-1], q[1:], qd[1:], qdd[1:])
     return Plan(coeffs=coeffs, durations=durations)
+
+
+def _real(what: str, v) -> None:
+    """ValueError unless ``v`` holds real numbers (checked on its dtype; a list may hold tracers)."""
+    if not hasattr(v, "dtype"):
+        try:
+            v = jnp.asarray(v)
+        except TypeError:
+            raise ValueError(f"{what} must hold real numbers, got {type(v).__name__} {v!r:.60}") from None
+    floating_or_int(what, v)
+
+
+def _check_durations(what: str, durations, K: int) -> None:
+    """ValueError unless ``durations`` has shape ``(K,)`` and (where concrete) is finite and > 0."""
+    _real(what, durations)
+    if tuple(jnp.shape(durations)) != (K,):
+        raise ValueError(f"{what} must have shape ({K},) (one per segment), got shape "
+                         f"{tuple(jnp.shape(durations))}")
+    in_range(what, durations, 0.0, lo_open=True, unit="s")
+
+
+def _check_state(what: str, v, J: int) -> None:
+    """ValueError unless ``v`` (a knot state) holds real numbers of shape ``(J,)``."""
+    _real(what, v)
+    if tuple(jnp.shape(v)) != (J,):
+        raise ValueError(f"{what} must have shape ({J},) (one value per joint, J = len(q0)), got "
+                         f"shape {tuple(jnp.shape(v))}")
 
 
 def via_derivatives(q_prev, q_via, q_next, T_in, T_out) -> tuple[Array, Array]:
@@ -188,12 +226,31 @@ def through_vias(q0, qd0, qdd0, vias, qg, durations, qdg=None, qddg=None) -> Pla
 
     Returns:
         The :class:`Plan` with K segments.
+
+    Raises:
+        ValueError: naming the argument, for shapes that do not fit (checked always: shapes are
+            static, so also under jit) or, where the values are concrete, durations that are not
+            finite and > 0.
     """
+    if jnp.ndim(q0) != 1:
+        raise ValueError(f"through_vias: q0 must have shape (J,), got shape {tuple(jnp.shape(q0))}")
+    J = jnp.shape(q0)[0]
+    _check_state("through_vias: q0", q0, J)
+    for name, v in (("qd0", qd0), ("qdd0", qdd0), ("qg", qg), ("qdg", qdg), ("qddg", qddg)):
+        if v is not None:
+            _check_state(f"through_vias: {name}", v, J)
+    _real("through_vias: vias", vias)
+    if jnp.size(vias) == 0 and jnp.ndim(vias) == 1:
+        vias = jnp.zeros((0, J))  # [] for no vias
+    if jnp.ndim(vias) != 2 or jnp.shape(vias)[1] != J:
+        raise ValueError(f"through_vias: vias must have shape (K-1, {J}) (one row of J = len(q0) "
+                         f"joints per via), got shape {tuple(jnp.shape(vias))}")
+    _check_durations("through_vias: durations", durations, jnp.shape(vias)[0] + 1)
     q0, qg = jnp.asarray(q0), jnp.asarray(qg)
     dtype = jnp.result_type(q0, qg, vias, durations)
     q0, qg = q0.astype(dtype), qg.astype(dtype)
     qd0, qdd0 = jnp.asarray(qd0, dtype), jnp.asarray(qdd0, dtype)
-    vias = jnp.asarray(vias, dtype).reshape(-1, q0.shape[-1])
+    vias = jnp.asarray(vias, dtype)
     durations = jnp.asarray(durations, dtype)
     zero = jnp.zeros_like(qg)
     qdg = zero if qdg is None else jnp.asarray(qdg, dtype)
@@ -306,7 +363,17 @@ def rest_to_rest_time(robot: Robot, dq, scale=1.0) -> Array:
 
     Returns:
         ``(...)`` duration (s); 0 for a zero move.
+
+    Raises:
+        ValueError: ``dq`` whose last axis is not the robot's joint count (static), or, where
+            concrete, a non-finite ``dq`` or a ``scale`` that is not finite and > 0.
     """
+    J = jnp.shape(robot.qd_max)[-1]
+    _real("rest_to_rest_time: dq", dq)
+    if jnp.ndim(dq) < 1 or jnp.shape(dq)[-1] != J:
+        raise ValueError(f"rest_to_rest_time: dq must have shape (..., {J}), got shape {tuple(jnp.shape(dq))}")
+    finite("rest_to_rest_time: dq", dq, allowed="finite (rad)")
+    in_range("rest_to_rest_time: scale", scale, 0.0, lo_open=True, unit="factor on the limits")
     h = jnp.abs(jnp.asarray(dq))
     t_v = 1.875 * h / (scale * robot.qd_max)
     t_a = jnp.sqrt(10.0 / jnp.sqrt(3.0) * h / (scale * robot.qdd_max))

@@ -31,7 +31,7 @@ import numpy as np
 
 from jaxplan import envelope, geometry, objectives
 from jaxplan import trajectory as tr
-from jaxplan.planner.problem import ReplanProblem, decode
+from jaxplan.planner.problem import ReplanProblem, _check_x, decode
 from jaxplan.robot import NUM_JOINTS
 
 Array = jax.Array
@@ -166,7 +166,12 @@ def evaluate_plan(problem: ReplanProblem, plan: tr.Plan) -> Evaluation:
 
 
 def evaluate_full(problem: ReplanProblem, x) -> Evaluation:
-    """:func:`evaluate` with everything a caller needs to inspect the plan (:class:`Evaluation`)."""
+    """:func:`evaluate` with everything a caller needs to inspect the plan (:class:`Evaluation`).
+
+    Raises:
+        ValueError: if ``x`` is not of shape ``(problem.num_vars,)`` (static, also under jit).
+    """
+    _check_x(problem, x)
     x = jnp.asarray(x)
     width = jnp.maximum(problem.upper - problem.lower, jnp.finfo(x.dtype).tiny)
     outside = jnp.maximum(jnp.maximum(x - problem.upper, problem.lower - x), 0.0) / width
@@ -183,8 +188,9 @@ def evaluate(problem: ReplanProblem, x) -> tuple[Array, Array]:
 
     Args:
         problem: the :class:`ReplanProblem`.
-        x: ``(D,)`` decision vector; values outside the box are clipped and flagged in the
-            ``bounds`` violation kind (so an outside x is never feasible).
+        x: ``(D,)`` decision vector, ``D = problem.num_vars`` (another length raises
+            ValueError); values outside the box are clipped and flagged in the ``bounds``
+            violation kind (so an outside x is never feasible).
 
     Returns:
         ``F (3,)`` = (S1 s, S2 J, S3 rad/s^3) and ``violation ()`` (0 = feasible).

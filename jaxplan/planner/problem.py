@@ -20,12 +20,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplan._checks import bad_value, floating_or_int, in_range, is_concrete, positive_int
 from jaxplan._pytree import static_field
 from jaxplan import objectives
 from jaxplan import trajectory as tr
 from jaxplan.envelope import Obstacles
 from jaxplan.planner.forecast import Forecast, make_forecast
-from jaxplan.robot import NUM_JOINTS, Robot
+from jaxplan.robot import NUM_JOINTS, Robot, validate
 
 Array = jax.Array
 
@@ -45,6 +46,11 @@ class ReplanParams:
         limit_scale: factor on Table 2's velocity, acceleration and jerk limits.
         length_scale: length (m) that normalises clearance violations (a violation of 1 = one
             length_scale too close).
+
+    Raises:
+        ValueError: (for concrete values; traced ones pass) a value that is not a finite real
+            number, a negative ``margin``, ``k_sigma`` or ``self_margin``, or a ``limit_scale``
+            or ``length_scale`` that is not > 0 (a limit scale <= 0 would pass every plan).
     """
 
     margin: Array | float = 0.02
@@ -52,6 +58,27 @@ class ReplanParams:
     self_margin: Array | float = 0.0
     limit_scale: Array | float = 1.0
     length_scale: Array | float = 0.05
+
+    def __post_init__(self):
+        for name, lo_open, unit in _PARAM_RULES:
+            v = getattr(self, name)
+            if _host_value(v):
+                floating_or_int(f"ReplanParams.{name}", v)
+                in_range(f"ReplanParams.{name}", v, 0.0, lo_open=lo_open, unit=unit)
+
+
+#: (field, lower bound 0 open, unit) of :class:`ReplanParams`
+_PARAM_RULES = (("margin", False, "m"), ("k_sigma", False, "forecast sigmas"),
+                ("self_margin", False, "m"), ("limit_scale", True, "factor on Table 2's limits"),
+                ("length_scale", True, "m"))
+
+
+def _host_value(v) -> bool:
+    """True for a concrete number or array (a pytree field to check on the host); False for a
+    tracer and for the placeholders JAX puts into a pytree's leaves while mapping over it."""
+    if isinstance(v, jax.core.Tracer):
+        return False
+    return isinstance(v, (bool, int, float, complex, str, np.generic, np.ndarray, jax.Array))
 
 
 @jax.tree_util.register_dataclass
@@ -110,13 +137,25 @@ def bounds(problem: ReplanProblem) -> tuple[Array, Array]:
 MIN_DURATION = 1e-3  # s: floor on decoded durations (quintic coefficients divide by T^5)
 
 
+def _check_x(problem: ReplanProblem, x) -> None:
+    """ValueError unless ``x`` has shape ``(num_vars,)`` (a static check: valid under tracing)."""
+    n, K = problem.num_vars, problem.num_segments
+    if tuple(jnp.shape(x)) != (n,):
+        raise ValueError(f"x must have shape (num_vars,) = ({n},) (6 (K-1) + K for K = {K} segments), "
+                         f"got shape {tuple(jnp.shape(x))}")
+
+
 def decode(problem: ReplanProblem, x) -> tr.Plan:
     """The plan of decision vector ``x (D,)`` (clipped into the box first, durations >= 1 ms).
 
     Returns:
         A :class:`jaxplan.trajectory.Plan` from the problem's current state through the K-1
         vias to the goal at rest.
+
+    Raises:
+        ValueError: if ``x`` is not of shape ``(problem.num_vars,)``.
     """
+    _check_x(problem, x)
     x = jnp.clip(jnp.asarray(x), problem.lower, problem.upper)
     K = problem.num_segments
     vias = x[: NUM_JOINTS * (K - 1)].reshape(K - 1, NUM_JOINTS)
@@ -126,11 +165,30 @@ def decode(problem: ReplanProblem, x) -> tr.Plan:
 
 # --- host side: building problems ---------------------------------------------------------------
 
-def _vec(name, v, dtype, shape=(NUM_JOINTS,)):
-    a = jnp.asarray(np.zeros(shape) if v is None else v, dtype)
-    if a.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-    return a
+def _vec(name, v, dtype, robot: Robot | None = None) -> Array:
+    """``v`` (default zeros) as a ``(6,)`` array of ``dtype``: real, finite and, with ``robot``,
+    inside the joint ranges (ValueError naming ``name`` and the joint otherwise)."""
+    if v is None:
+        return jnp.zeros((NUM_JOINTS,), dtype)
+    floating_or_int(name, v)
+    if tuple(np.shape(v)) != (NUM_JOINTS,):
+        raise ValueError(f"{name} must have shape ({NUM_JOINTS},) (one value per joint), got shape "
+                         f"{tuple(np.shape(v))}")
+    if is_concrete(v):
+        a = np.asarray(v, float)
+        if not np.all(np.isfinite(a)):
+            raise bad_value(name, v, "finite")
+        if robot is not None:
+            lo, hi = np.asarray(robot.q_min, float), np.asarray(robot.q_max, float)
+            out = np.flatnonzero((a < lo - _RANGE_TOL) | (a > hi + _RANGE_TOL))
+            if out.size:
+                j = int(out[0])
+                raise ValueError(f"{name}[{j}] (joint {j + 1}) must be within the joint range "
+                                 f"[{lo[j]:.6g}, {hi[j]:.6g}] rad, got {a[j]:.6g}")
+    return jnp.asarray(v, dtype)
+
+
+_RANGE_TOL = 1e-6  # rad: slack on the joint ranges (limits stored in float32 round by ~1e-7)
 
 
 def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, forecast: Forecast | None = None,
@@ -149,59 +207,66 @@ def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, forecast: Forecas
 
     Args:
         robot: the robot.
-        q0, qg: ``(6,)`` current and goal configurations (rad).
+        q0, qg: ``(6,)`` current and goal configurations (rad), inside the joint ranges.
         qd0, qdd0: ``(6,)`` current velocity and acceleration (default 0).
         forecast: moving obstacles (default: none).
         static: fixed obstacles (default: none).
         params: :class:`ReplanParams` (default values there).
         num_segments: K >= 1.
-        t_min, t_max: duration bounds (s).
-        via_pad: margin inside the joint ranges for the vias (rad).
-        num_samples, num_nodes, num_fine, per_joint: see :class:`ReplanProblem`.
+        t_min, t_max: duration bounds (s), ``0 < t_min < t_max``, finite.
+        via_pad: margin inside the joint ranges for the vias (rad), finite, >= 0.
+        num_samples, num_nodes, num_fine, per_joint: see :class:`ReplanProblem` (ints >= 1, a
+            bool).
 
     Raises:
-        ValueError: naming the argument that is malformed.
+        ValueError: naming the argument that is malformed: a state that is not a finite real
+            ``(6,)`` vector, a configuration outside the joint ranges (naming the joint), a count
+            that is not an int >= 1, a duration bound that is not finite or out of order, or a
+            ``forecast``, ``static``, ``params`` or ``robot`` of the wrong type.
     """
+    if not isinstance(robot, Robot):
+        raise bad_value("robot", type(robot), "a jaxplan Robot (e.g. jaxplan.irb120())")
+    validate(robot)
     dtype = robot.dtype
-    q0 = _vec("q0", q0, dtype)
-    qg = _vec("qg", qg, dtype)
-    qd0 = _vec("qd0", qd0, dtype)
-    qdd0 = _vec("qdd0", qdd0, dtype)
-    _check_counts(num_segments=num_segments, num_samples=num_samples, num_nodes=num_nodes,
-                  num_fine=num_fine)
-    K = int(num_segments)
+    q0, qg = _vec("q0", q0, dtype, robot), _vec("qg", qg, dtype, robot)
+    qd0, qdd0 = _vec("qd0", qd0, dtype), _vec("qdd0", qdd0, dtype)
+    counts = {k: positive_int(k, v) for k, v in (("num_segments", num_segments), ("num_samples", num_samples),
+                                                  ("num_nodes", num_nodes), ("num_fine", num_fine))}
+    if not isinstance(per_joint, (bool, np.bool_)):
+        raise bad_value("per_joint", per_joint, "a bool")
+    K = counts["num_segments"]
     lower, upper = _box(robot, q0, qg, K, t_min, t_max, via_pad)
     forecast, static = _obstacles(forecast, static, dtype)
     params = ReplanParams() if params is None else params
+    if not isinstance(params, ReplanParams):
+        raise bad_value("params", type(params), "a jaxplan.planner.ReplanParams")
     params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), params)
     return ReplanProblem(
         robot=robot, q0=q0, qd0=qd0, qdd0=qdd0, qg=qg, forecast=forecast, static=static,
         params=params, lower=jnp.asarray(lower, dtype), upper=jnp.asarray(upper, dtype),
-        num_segments=K, num_samples=int(num_samples), num_nodes=int(num_nodes),
-        num_fine=int(num_fine), per_joint=bool(per_joint),
+        num_segments=K, num_samples=counts["num_samples"], num_nodes=counts["num_nodes"],
+        num_fine=counts["num_fine"], per_joint=bool(per_joint),
     )
-
-
-def _check_counts(**counts) -> None:
-    for name, v in counts.items():
-        if int(v) != v or int(v) < 1:
-            raise ValueError(f"{name} must be a positive integer, got {v}")
 
 
 def _box(robot: Robot, q0, qg, K: int, t_min, t_max, via_pad) -> tuple[np.ndarray, np.ndarray]:
     """The decision vector's box (host numpy): vias in the padded joint ranges, durations in
     ``[t_min, t_max]`` (default ``t_max`` from the rest-to-rest time, see :func:`make_problem`)."""
-    if not t_min > 0:
-        raise ValueError(f"t_min must be > 0 s, got {t_min}")
+    for name, v in (("t_min", t_min), ("t_max", t_max), ("via_pad", via_pad)):
+        if v is not None:
+            floating_or_int(name, v)
+            if np.ndim(v) != 0:
+                raise bad_value(name, v, "a scalar")
+    in_range("t_min", t_min, 0.0, lo_open=True, unit="s")
+    in_range("via_pad", via_pad, 0.0, unit="rad")
     if t_max is None:
         t_ref = float(tr.rest_to_rest_time(robot, np.asarray(qg) - np.asarray(q0)))
         t_max = max(2.0 * t_ref, 1.0)
-    if not t_max > t_min:
-        raise ValueError(f"t_max must be > t_min = {t_min}, got {t_max}")
+    in_range("t_max", t_max, float(t_min), lo_open=True, unit="s, > t_min")
     q_lo = np.asarray(robot.q_min) + via_pad
     q_hi = np.asarray(robot.q_max) - via_pad
     if np.any(q_lo >= q_hi):
-        raise ValueError(f"via_pad = {via_pad} rad leaves no room inside the joint ranges")
+        raise bad_value("via_pad", via_pad, "small enough to leave room inside the joint ranges (rad)")
     lower = np.concatenate([np.tile(q_lo, K - 1), np.full(K, t_min)])
     upper = np.concatenate([np.tile(q_hi, K - 1), np.full(K, t_max)])
     return lower, upper
@@ -233,7 +298,10 @@ def replace_params(problem: ReplanProblem, **changes) -> ReplanProblem:
 
 def problem_axes(problem: ReplanProblem, axis: int = 0):
     """``in_axes`` for vmapping over a stack of problems that share one robot (robot unbatched)."""
-    axes = jax.tree_util.tree_map(lambda _: axis, dataclasses.replace(problem, robot=None))
+    # the params node gets one axis for all its leaves (a prefix): mapping into it would build a
+    # ReplanParams of axis numbers, which its own checks reject (limit_scale = 0)
+    axes = jax.tree_util.tree_map(lambda _: axis, dataclasses.replace(problem, robot=None),
+                                  is_leaf=lambda v: isinstance(v, ReplanParams))
     return dataclasses.replace(axes, robot=None)
 
 

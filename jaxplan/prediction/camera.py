@@ -34,6 +34,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplan._checks import bad_value, finite, floating_or_int, in_range, shape_is
+
 __all__ = ["Camera", "kinect", "frame_times", "noise_std", "measurement_cov",
            "measurement_covs", "measure"]
 
@@ -85,31 +87,29 @@ def kinect(position=(1.6, 0.0, 0.9), target=(0.4, 0.0, 0.35), *, rate_hz=30.0, l
     """A Kinect-v1-like camera at ``position`` looking at ``target`` (host constructor).
 
     Raises:
-        ValueError: if ``position == target``, ``rate_hz <= 0``, ``latency_s < 0``,
-            ``dropout_prob`` not in [0, 1), a noise coefficient is negative, ``focal_px <= 0``
-            or ``not 0 <= min_depth < max_depth``.
+        ValueError: naming the argument (``kinect: <name> must be ...``): ``position`` or
+            ``target`` not a finite 3-vector (m) or ``position == target``; a number that is not
+            a finite real scalar; ``rate_hz <= 0``, ``latency_s < 0``, ``dropout_prob`` not in
+            [0, 1), a negative noise coefficient, ``focal_px <= 0`` or not
+            ``0 <= min_depth < max_depth``.
     """
-    position = np.asarray(position, float)
-    target = np.asarray(target, float)
-    if position.shape != (3,) or target.shape != (3,):
-        raise ValueError("kinect: position and target must be 3-vectors (m)")
+    for name, v in (("position", position), ("target", target)):
+        floating_or_int(f"kinect: {name}", v)
+        shape_is(f"kinect: {name}", v, (3,))
+        finite(f"kinect: {name}", v, allowed="finite (m)")
+    position, target = np.asarray(position, float), np.asarray(target, float)
     if not np.linalg.norm(target - position) > 0:
-        raise ValueError("kinect: target must differ from position")
-    checks = {
-        "rate_hz": (rate_hz, rate_hz > 0, "> 0"),
-        "latency_s": (latency_s, latency_s >= 0, ">= 0"),
-        "dropout_prob": (dropout_prob, 0 <= dropout_prob < 1, "in [0, 1)"),
-        "centroid_std": (centroid_std, centroid_std >= 0, ">= 0"),
-        "axial_c0": (axial_c0, axial_c0 >= 0, ">= 0"),
-        "axial_c1": (axial_c1, axial_c1 >= 0, ">= 0"),
-        "lateral_px": (lateral_px, lateral_px >= 0, ">= 0"),
-        "focal_px": (focal_px, focal_px > 0, "> 0"),
-        "min_depth/max_depth": ((min_depth, max_depth), 0 <= min_depth < max_depth,
-                                "0 <= min_depth < max_depth"),
+        raise bad_value("kinect: target", target, "a point other than position")
+    rules = {  # name: (value, lower bound, lower bound open, upper bound (open), unit)
+        "rate_hz": (rate_hz, 0.0, True, None, "Hz"), "latency_s": (latency_s, 0.0, False, None, "s"),
+        "dropout_prob": (dropout_prob, 0.0, False, 1.0, "a probability"),
+        "centroid_std": (centroid_std, 0.0, False, None, "m"), "axial_c0": (axial_c0, 0.0, False, None, "m"),
+        "axial_c1": (axial_c1, 0.0, False, None, "1/m"), "axial_z0": (axial_z0, None, False, None, "m"),
+        "lateral_px": (lateral_px, 0.0, False, None, "px"), "focal_px": (focal_px, 0.0, True, None, "px"),
+        "min_depth": (min_depth, 0.0, False, None, "m"), "max_depth": (max_depth, min_depth, True, None, "m"),
     }
-    for name, (val, ok, allowed) in checks.items():
-        if not (ok and np.all(np.isfinite(val))):
-            raise ValueError(f"kinect: {name} must be {allowed}, got {val}")
+    for name, (val, lo, lo_open, hi, unit) in rules.items():
+        _number(f"kinect: {name}", val, lo, lo_open, hi, unit + (", > min_depth" if name == "max_depth" else ""))
     dt = dtype or jnp.result_type(float)
     f = lambda v: jnp.asarray(v, dt)  # noqa: E731
     return Camera(f(position), f(_look_at(position, target)), f(rate_hz), f(latency_s),
@@ -117,16 +117,48 @@ def kinect(position=(1.6, 0.0, 0.9), target=(0.4, 0.0, 0.35), *, rate_hz=30.0, l
                   f(focal_px), f(centroid_std), f(min_depth), f(max_depth))
 
 
+def _number(name: str, v, lo, lo_open: bool, hi=None, unit: str = "") -> None:
+    """A finite real scalar within ``lo`` (open as flagged) and ``hi`` (open)."""
+    if isinstance(v, (bool, np.bool_)) or np.ndim(v) != 0:
+        raise bad_value(name, v, "a real scalar")
+    floating_or_int(name, v)
+    in_range(name, v, lo, hi, lo_open=lo_open, hi_open=True, unit=unit)
+
+
+def _check_pair(name: str, pair, lo, lo_open: bool, hi, unit: str) -> None:
+    """A ``(lo, hi)`` range of two finite reals, ``lo <= hi``, within the bounds given (hi open)."""
+    if isinstance(pair, (str, bytes)) or np.shape(pair) != (2,):
+        raise bad_value(name, pair, f"a (lo, hi) pair ({unit})")
+    floating_or_int(name, pair)
+    in_range(name, pair, lo, hi, lo_open=lo_open, hi_open=True, unit=unit)
+    if not pair[0] <= pair[1]:
+        raise bad_value(name, tuple(pair), f"a (lo, hi) pair with lo <= hi ({unit})")
+
+
 def frame_times(duration: float, rate_hz: float = 30.0) -> np.ndarray:
     """Frame times ``k / rate_hz`` for ``k = 0 .. round(duration * rate_hz) - 1`` (host, numpy).
 
     Raises:
-        ValueError: if ``duration`` or ``rate_hz`` is not positive.
+        ValueError: if ``duration`` (s) or ``rate_hz`` (Hz) is not finite and > 0.
     """
-    if not (duration > 0 and rate_hz > 0):
-        raise ValueError(f"frame_times: duration and rate_hz must be > 0, got {duration}, "
-                         f"{rate_hz}")
+    in_range("frame_times: duration", duration, 0.0, lo_open=True, unit="s")
+    in_range("frame_times: rate_hz", rate_hz, 0.0, lo_open=True, unit="Hz")
     return np.arange(int(round(duration * rate_hz))) / rate_hz
+
+
+def _check_key(what: str, key) -> None:
+    """ValueError unless ``key`` is one PRNG key: a typed key of shape () or a raw ``(2,)`` uint32
+    key (``jax.random.PRNGKey``). Shapes and dtypes are static, so tracers are checked too.
+    (Here, the lowest layer whose host entry points take keys: scenarios and realtime use it.)"""
+    dtype = getattr(key, "dtype", None)
+    if dtype is not None and jnp.issubdtype(dtype, jax.dtypes.prng_key):
+        if jnp.shape(key) != ():
+            raise ValueError(f"{what} must be one PRNG key (shape ()), got a key array of shape {jnp.shape(key)}")
+        return
+    if dtype is None or np.dtype(dtype) != np.uint32 or jnp.shape(key) != (2,):
+        shown = f"shape {jnp.shape(key)} {dtype}" if dtype is not None else type(key).__name__
+        raise ValueError(f"{what} must be a PRNG key (jax.random.key(seed), or jax.random.PRNGKey(seed): "
+                         f"shape (2,) uint32), got {shown}")
 
 
 def noise_std(camera: Camera, p: jax.Array) -> tuple[jax.Array, jax.Array]:

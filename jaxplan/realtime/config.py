@@ -10,13 +10,27 @@ import numpy as np
 import jax
 
 from jaxplan import moo, planner
+from jaxplan._checks import bad_value, floating_or_int, in_range, positive_int
 from jaxplan._pytree import static_field
+from jaxplan.planner.problem import _host_value
 
 #: obstacle prediction strategies: the Kalman forecast, or the obstacle held where last seen
 PREDICTIONS = ("kf", "static")
 
 #: the optimiser registry (an alias of :data:`jaxplan.moo.OPTIMIZERS`)
 OPTIMIZERS = moo.OPTIMIZERS
+
+
+#: the static sizes of :class:`Config` (ints >= 1)
+_SIZES = ("num_frames", "horizon_points", "num_particles", "archive_size", "num_iterations",
+          "num_segments", "num_samples")
+#: the static model numbers of :class:`Config` (finite, > 0) and their units
+_STATIC_POSITIVE = (("frame_rate", "Hz"), ("horizon", "s"), ("t_min", "s"), ("t_max", "s"),
+                    ("meas_std", "m"))
+#: the traced numbers of :class:`Config`: (field, lower bound 0 open, unit)
+_TRACED_RULES = (("trigger_margin", False, "m"), ("jerk_std", True, "m s^-2.5"),
+                 ("velocity_decay", False, "1/s"), ("accel_decay", False, "1/s"),
+                 ("sigma_cap", False, "m"))
 
 
 def _default_replan() -> planner.ReplanParams:
@@ -58,6 +72,18 @@ class Config:
         meas_std: the KF model's own measurement std (m), used only for a frame that brings no
             covariance; the loop's inputs always carry the camera's depth-dependent ``R``
             (:func:`jaxplan.prediction.camera.measurement_covs`), so the loop does not read it.
+
+    Raises:
+        ValueError: naming the field, its value and what is allowed: an unknown ``optimizer`` or
+            ``prediction``; a size that is not an int >= 1 (no bools, no floats); a static number
+            (frame_rate, horizon, t_min, t_max, meas_std) that is not finite and > 0, or
+            ``t_max <= t_min``; a ``warm_start`` that is not a bool; a ``replan`` that is not a
+            ReplanParams, or its ``limit_scale`` not in (0, 1]; ``jerk_std`` not finite and > 0
+            (0 would make the filter trust its model and never re-plan); ``trigger_margin``,
+            ``velocity_decay``, ``accel_decay`` or ``sigma_cap`` not finite and >= 0 (a NaN
+            trigger margin switches avoidance off); ``opt`` not None or the optimiser's
+            ``Params``. The traced fields are checked only where concrete (a study may vmap
+            over them).
     """
 
     replan: planner.ReplanParams = dataclasses.field(default_factory=_default_replan)
@@ -88,17 +114,35 @@ class Config:
             raise ValueError(f"Config.optimizer must be one of {sorted(OPTIMIZERS)}, got {self.optimizer!r}")
         if self.prediction not in PREDICTIONS:
             raise ValueError(f"Config.prediction must be one of {PREDICTIONS}, got {self.prediction!r}")
-        for name in ("num_frames", "horizon_points", "num_particles", "archive_size", "num_iterations",
-                     "num_segments", "num_samples"):
+        for name in _SIZES:
+            positive_int(f"Config.{name}", getattr(self, name))
+        for name, unit in _STATIC_POSITIVE:
             v = getattr(self, name)
-            if int(v) != v or v < 1:
-                raise ValueError(f"Config.{name} must be a positive integer, got {v}")
-        if not (self.frame_rate > 0 and self.horizon > 0 and self.t_min > 0):
-            raise ValueError("Config.frame_rate, horizon and t_min must be > 0")
-        for name in ("velocity_decay", "accel_decay", "sigma_cap"):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise bad_value(f"Config.{name}", v, f"a real number > 0 ({unit}; static)")
+            in_range(f"Config.{name}", v, 0.0, lo_open=True, unit=unit)
+        if not self.t_max > self.t_min:
+            raise bad_value("Config.t_max", self.t_max, f"> Config.t_min = {self.t_min} (s)")
+        if not isinstance(self.warm_start, (bool, np.bool_)):
+            raise bad_value("Config.warm_start", self.warm_start, "a bool")
+        self._check_traced()
+
+    def _check_traced(self):
+        """The sweepable fields, where concrete (tracers and JAX's pytree placeholders pass)."""
+        if not isinstance(self.replan, planner.ReplanParams):
+            raise bad_value("Config.replan", type(self.replan), "a jaxplan.planner.ReplanParams")
+        if _host_value(self.replan.limit_scale):  # the loop drives the robot: no limits beyond Table 2
+            in_range("Config.replan.limit_scale", self.replan.limit_scale, 0.0, 1.0, lo_open=True,
+                     unit="factor on Table 2's limits")
+        for name, lo_open, unit in _TRACED_RULES:
             v = getattr(self, name)
-            if isinstance(v, (int, float, np.number)) and not float(v) >= 0:  # host numbers only
-                raise ValueError(f"Config.{name} must be >= 0 (1/s for the decays, m for sigma_cap), got {v}")
+            if _host_value(v):
+                floating_or_int(f"Config.{name}", v)
+                in_range(f"Config.{name}", v, 0.0, lo_open=lo_open, unit=unit)
+        params = moo.optimizer(self.optimizer).Params
+        if self.opt is not None and not isinstance(self.opt, params):
+            raise bad_value("Config.opt", type(self.opt),
+                            f"None or a jaxplan.moo.{self.optimizer}.Params (Config.optimizer = {self.optimizer!r})")
 
     def optimizer_params(self):
         """The optimiser's ``Params``: ``opt``, or the optimiser module's defaults."""

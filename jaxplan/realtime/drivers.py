@@ -16,11 +16,63 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplan import planner
+from jaxplan._checks import bad_value, is_concrete
+from jaxplan.prediction.camera import _check_key
 from jaxplan.realtime.config import Config
 from jaxplan.realtime.loop import Loop, make_loop
 from jaxplan.realtime.trace import Trace
-from jaxplan.robot import Robot
+from jaxplan.robot import NUM_JOINTS, Robot
 from jaxplan.scenarios import Scenario
+
+
+def _check_inputs(key, scenario, config, robot, *, batched: bool, what: str = "scenario") -> None:
+    """The host checks of every driver, before anything is traced or compiled: ``key`` one PRNG
+    key, ``scenario`` a Scenario (a batch, leaves with a leading axis, where ``batched``),
+    ``config`` None or a Config, ``robot`` None or a Robot, and the scenario's numbers."""
+    if key is not None:
+        _check_key("key", key)
+    if not isinstance(scenario, Scenario):
+        kind = "a batch of jaxplan.scenarios.Scenario (leaves with a leading axis)" if batched else \
+            "one jaxplan.scenarios.Scenario"
+        raise bad_value(what, type(scenario), kind)
+    if config is not None and not isinstance(config, Config):
+        raise bad_value("config", type(config), "None or a jaxplan.realtime.Config")
+    if robot is not None and not isinstance(robot, Robot):
+        raise bad_value("robot", type(robot), "None or a jaxplan Robot")
+    lead = np.shape(scenario.q_start)[:-1]
+    if batched and (len(lead) != 1 or lead[0] < 1):
+        raise ValueError(f"{what} must be a batch of scenarios (q_start of shape (B, {NUM_JOINTS}), B >= 1), "
+                         f"got q_start of shape {np.shape(scenario.q_start)}; run takes one scenario")
+    if not batched and lead != ():
+        raise ValueError(f"{what} must be one scenario (q_start of shape ({NUM_JOINTS},)), got q_start of "
+                         f"shape {np.shape(scenario.q_start)}; run_batch takes a batch")
+    _check_scenario(what, scenario, Config() if config is None else config, lead)
+
+
+def _check_scenario(what: str, sc: Scenario, config: Config, lead: tuple) -> None:
+    """Shapes always; values where concrete: finite start and goal, radii finite and > 0 for the
+    unmasked obstacles, the camera's dropout probability in [0, 1) and its rate ``frame_rate``."""
+    num_o = np.shape(sc.obstacle_radius)[-1] if np.ndim(sc.obstacle_radius) else -1
+    for name, shape in (("q_start", (NUM_JOINTS,)), ("q_goal", (NUM_JOINTS,)), ("obstacle_radius", (num_o,)),
+                        ("obstacle_mask", (num_o,))):
+        if tuple(np.shape(getattr(sc, name))) != lead + shape:
+            raise ValueError(f"{what}.{name} must have shape {lead + shape}, got {np.shape(getattr(sc, name))}")
+    for name in ("q_start", "q_goal"):
+        v = getattr(sc, name)
+        if is_concrete(v) and not np.all(np.isfinite(np.asarray(v, float))):
+            raise bad_value(f"{what}.{name}", v, "finite (rad)")
+    r, mask = sc.obstacle_radius, sc.obstacle_mask
+    if is_concrete((r, mask)):
+        r, mask = np.asarray(r, float), np.asarray(mask, bool)
+        if not np.all(np.isfinite(r)) or np.any(mask & ~(r > 0)):
+            raise bad_value(f"{what}.obstacle_radius", r, "finite, and > 0 for every unmasked obstacle (m)")
+    cam = sc.camera
+    drop = np.asarray(cam.dropout_prob, float) if is_concrete(cam.dropout_prob) else 0.0
+    if not np.all((drop >= 0) & (drop < 1)):
+        raise bad_value(f"{what}.camera.dropout_prob", cam.dropout_prob, "in [0, 1)")
+    if is_concrete(cam.rate_hz) and np.any(~(np.abs(np.asarray(cam.rate_hz, float) - config.frame_rate) <= 1e-9)):
+        raise ValueError(f"{what}.camera.rate_hz must equal Config.frame_rate = {config.frame_rate} Hz "
+                         f"(one loop step per camera frame), got {cam.rate_hz}")
 
 
 def _run(loop: Loop, key, scenario: Scenario) -> Trace:
@@ -55,7 +107,15 @@ def run(key, scenario: Scenario, config: Config | None = None, *, robot: Robot |
 
     Returns:
         :class:`Trace`.
+
+    Raises:
+        ValueError: before anything compiles: ``key`` not one PRNG key, ``scenario`` not one
+            Scenario (a batch goes to :func:`run_batch`), ``config`` not a Config, ``robot`` not
+            a Robot; a scenario with a non-finite start or goal, an unmasked obstacle radius that
+            is not finite and > 0, a camera dropout probability outside [0, 1) or a camera rate
+            other than ``config.frame_rate``.
     """
+    _check_inputs(key, scenario, config, robot, batched=False)
     loop = make_loop(robot, scenario, config)
     return _run_jit(key, scenario, loop.config, loop.robot, loop.template)
 
@@ -96,7 +156,12 @@ def run_batch(key, scenarios: Scenario, config: Config | None = None, *, robot: 
 
     Returns:
         :class:`Trace` with leaves ``(B, F, ...)``.
+
+    Raises:
+        ValueError: as :func:`run`, for ``scenarios`` that is not a batch (leaves with a leading
+            axis B >= 1, e.g. :func:`jaxplan.scenarios.sample`), checked before anything compiles.
     """
+    _check_inputs(key, scenarios, config, robot, batched=True, what="scenarios")
     first = jax.tree_util.tree_map(lambda x: x[0], scenarios)
     loop = make_loop(robot, first, config)
     keys = jax.random.split(key, scenarios.q_start.shape[0])
@@ -123,7 +188,13 @@ def run_timed(key, scenario: Scenario, config: Config | None = None, *, robot: R
 
     Returns:
         ``(trace, timing)`` with ``timing = {"compile_s", "latency_s" (F,)}``.
+
+    Raises:
+        ValueError: as :func:`run`, or a ``progress`` that is not callable.
     """
+    _check_inputs(key, scenario, config, robot, batched=False)
+    if progress is not None and not callable(progress):
+        raise bad_value("progress", type(progress), "None or a callable progress(k, num_frames)")
     loop = make_loop(robot, scenario, config)
     num_frames = loop.config.num_frames
     state, inputs = _start_jit(loop, key, scenario)
@@ -154,5 +225,16 @@ def problem_at(trace: Trace, scenario: Scenario, config: Config, frame: int, *,
     reference plan (:func:`jaxplan.planner.reference_plan`) against the chosen one
     (``trace.frames.chosen_x[frame]``) for the paper's Table 3. Same as
     ``make_loop(robot, scenario, config).problem_at(trace, scenario, frame)``.
+
+    Raises:
+        ValueError: ``trace`` not one run's :class:`Trace`, ``frame`` not an int in
+            ``[0, num_frames)``, or the other arguments as for :func:`run`.
     """
+    _check_inputs(None, scenario, config, robot, batched=False)
+    if not isinstance(trace, Trace) or np.ndim(trace.frames.t) != 1:
+        shown = type(trace) if not isinstance(trace, Trace) else f"frames of shape {np.shape(trace.frames.t)}"
+        raise bad_value("trace", shown, "one run's jaxplan.realtime.Trace (frames (F, ...); index a batch first)")
+    num = int(np.shape(trace.frames.t)[0])
+    if isinstance(frame, (bool, np.bool_)) or not isinstance(frame, (int, np.integer)) or not 0 <= frame < num:
+        raise bad_value("frame", frame, f"an integer in [0, {num}) (the trace's frames)")
     return make_loop(robot, scenario, config).problem_at(trace, scenario, frame)
