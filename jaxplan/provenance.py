@@ -2,11 +2,13 @@
 
 Every result file of jaxplan records its config, seed, package versions, device and git commit
 (:func:`metadata`); a chunk of a long study adds the digest of the jaxplan sources it ran
-(:func:`chunk_metadata`, :func:`source_digest`), so a code change invalidates it. Files are
-written atomically (:func:`write_json`, :func:`write_text`,
+(:func:`chunk_metadata`, :func:`source_digest`, :func:`files_digest`), so a code change
+invalidates it, and the checksum of its payload (:func:`checksum`), so an edited or damaged chunk
+is recognised. Files are written atomically (:func:`write_json`, :func:`write_text`,
 :func:`write_npz`, :func:`write_bytes`): to a temporary file in the same folder, then renamed, so
-an interrupted run leaves either the old file or the new one, never a truncated one. Long runs
-resume by reading back what :func:`read_json` finds.
+an interrupted run leaves either the old file or the new one, never a truncated one; the file's
+mode honours the umask (``0o666 & ~umask``, as ``open()`` would). Long runs resume by reading back
+what :func:`read_json` finds.
 """
 
 from __future__ import annotations
@@ -21,10 +23,15 @@ import os
 import platform
 import subprocess
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+__all__ = ["package_versions", "git_commit", "source_digest", "files_digest", "first_git_commit",
+           "device_info", "metadata", "chunk_metadata", "to_jsonable", "canonical_json", "checksum",
+           "write_bytes", "write_text", "write_json", "read_json", "write_npz", "savefig"]
 
 _PACKAGES = ("jaxplan", "jax", "jaxlib", "numpy", "mujoco", "mujoco-mjx", "optax", "matplotlib")
 
@@ -71,6 +78,20 @@ def source_digest() -> str:
         if f.relative_to(root).as_posix() == "cli.py":
             continue
         h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+@functools.cache
+def files_digest(paths: tuple[str, ...]) -> str:
+    """SHA-256 (first 16 hex) of the files ``paths`` (their names and bytes), read once per process.
+
+    For code outside ``jaxplan/`` that computes a study's chunks (e.g. ``experiments/uf_study.py``);
+    only the file names (not their folders) enter the digest, so a moved checkout keeps it.
+    """
+    h = hashlib.sha256()
+    for f in sorted(Path(p) for p in paths):
+        h.update(f.name.encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
@@ -126,14 +147,23 @@ def metadata(config: dict[str, Any] | None = None, seed: int | None = None,
 
 
 def chunk_metadata(config: dict[str, Any] | None, seed: int | None,
-                   extra_packages: tuple[str, ...] = ()) -> dict[str, Any]:
+                   extra_packages: tuple[str, ...] = (), *, payload: Any = None,
+                   sources: tuple[str, ...] = ()) -> dict[str, Any]:
     """:func:`metadata` of a chunk of a long study, plus the digest of the jaxplan sources
-    (:func:`source_digest`) and the commit of the first use (:func:`first_git_commit`).
+    (:func:`source_digest`) and the commit of the first use (:func:`first_git_commit`); with
+    ``payload`` (the chunk without this block) its :func:`checksum` as ``payload_sha256``, with
+    ``sources`` (files) their :func:`files_digest` as ``study_source_sha256_16``.
 
-    A chunk is reused only when its config, seed and digest match (``experiments/_chunks.py``).
+    A chunk is reused only when its checksum, config, seed and digests match
+    (``experiments/_chunks.py``).
     """
-    return metadata(config, seed, extra_packages) | {"jaxplan_source_sha256_16": source_digest(),
-                                                     "git_commit": first_git_commit()}
+    out = metadata(config, seed, extra_packages) | {"jaxplan_source_sha256_16": source_digest(),
+                                                    "git_commit": first_git_commit()}
+    if sources:
+        out["study_source_sha256_16"] = files_digest(tuple(sources))
+    if payload is not None:
+        out["payload_sha256"] = checksum(payload)
+    return out
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -156,14 +186,47 @@ def to_jsonable(obj: Any) -> Any:
     return _scalar(obj)
 
 
+def canonical_json(obj: Any) -> bytes:
+    """``obj`` (converted by :func:`to_jsonable`) as canonical JSON: keys sorted, no spaces, ASCII."""
+    return json.dumps(to_jsonable(obj), sort_keys=True, separators=(",", ":"), ensure_ascii=True,
+                      allow_nan=False).encode("ascii")
+
+
+def checksum(obj: Any) -> str:
+    """SHA-256 (hex) of :func:`canonical_json` of ``obj``; the same for ``obj`` and its JSON read back."""
+    return hashlib.sha256(canonical_json(obj)).hexdigest()
+
+
 def _scalar(v: Any) -> Any:
     if isinstance(v, float) and not np.isfinite(v):
         return None if np.isnan(v) else ("inf" if v > 0 else "-inf")
     return v
 
 
+_UMASK_LOCK = threading.Lock()
+
+
+def _umask() -> int:
+    """The process umask, read without changing it where Linux shows it (``/proc/self/status``);
+    elsewhere set and restored at once under a lock."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    with _UMASK_LOCK:
+        mask = os.umask(0o077)
+        os.umask(mask)
+    return mask
+
+
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder + rename)."""
+    """Write ``data`` to ``path`` atomically (temp file in the same folder + rename).
+
+    The file gets mode ``0o666 & ~umask`` (as a file made by ``open()``), not ``mkstemp``'s 0600.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -172,6 +235,7 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         with _suppress():
