@@ -1,11 +1,13 @@
-"""R2SMMOPSO inertia coefficients (a, b, c) of eq. (17) on UF1-UF10: HV, 20 seeds, one vmapped batch.
+"""R2SMMOPSO inertia coefficients (a, b, c) of eq. (17) on UF1-UF10: HV, 20 seeds, one compile.
 
 The paper (section 3.2.3) ran four (a, b, c) groups 20 times each on the UF functions and found
 (0.25, 0.65, 2) best on the most functions; it names only that group. We run that group, three
 others of our choosing, and a grid over (a, b, c); every config x function x seed is one run of
-`jaxplan.moo.r2smmopso` with the same evaluation budget. Configs are vmapped (a, b, c are traced
-params: one compile per objective count), in chunks of --chunk configs; each chunk's JSON under
-results/abc_study/ is reused when its config, seed and jaxplan sources match (resume). HV uses
+`jaxplan.moo.r2smmopso` with the same evaluation budget. a, b, c are traced params: one compile
+per objective count serves every config, each config running as one call vmapped over functions x
+seeds (:func:`experiments.uf_study.run_configs`), so its numbers are bitwise the same whatever
+--chunk is. --chunk configs make one chunk, a JSON file under results/abc_study/ that is reused when
+it is intact and its config, seed and sources match (resume, ``experiments/_chunks.py``). HV uses
 PlatEMO's normalisation (reference point 1.1 x the true front's nadir); the table gives mean +- std
 over seeds, and how many functions each group wins (highest mean HV).
 
@@ -18,12 +20,13 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from experiments import _chunks
+from experiments import _args, _chunks
 from experiments._log import Progress
 
 GROUPS = {  # the paper's winner, and three groups of our choosing (the paper does not list them)
@@ -36,6 +39,7 @@ GRID_A = (0.15, 0.35)  # default grid (2 x 2 x 2 around the paper's group); --gr
 GRID_B = (0.55, 0.75)
 GRID_C = (1.0, 2.0)
 UFS = tuple(range(1, 11))
+_RUNNERS: dict = {}  # compiled runs, shared by every chunk of this process (same call, same bits)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,13 +48,47 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--evaluations", type=int, default=5_000, help="budget per run")
     parser.add_argument("--num-particles", type=int, default=50)
     parser.add_argument("--archive-size", type=int, default=50)
-    parser.add_argument("--chunk", type=int, default=4, help="configs per vmapped call")
+    parser.add_argument("--chunk", type=int, default=4, help="configs per chunk file (resume unit; "
+                        "the results do not depend on it)")
+    parser.add_argument("--functions", type=int, nargs="+", default=list(UFS), metavar="K",
+                        help="UF functions to run (1-10; default all)")
     parser.add_argument("--full", action="store_true",
                         help="CEC 2009 protocol: 300,000 evaluations, 100 particles, archive 100")
     parser.add_argument("--no-grid", action="store_true", help="only the four groups")
     parser.add_argument("--grid-a", type=float, nargs="+", default=list(GRID_A))
     parser.add_argument("--grid-b", type=float, nargs="+", default=list(GRID_B))
     parser.add_argument("--grid-c", type=float, nargs="+", default=list(GRID_C))
+
+
+def check_arguments(args) -> tuple[int, list[int]]:
+    """Check the options before any work (after --full has set the budget).
+
+    Returns:
+        The iterations of the budget and the sorted UF functions.
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --seeds, --chunk,
+            --evaluations, --num-particles, --archive-size integers >= 1, --evaluations at least the
+            initial swarm plus one iteration; --functions distinct integers in 1-10; --grid-a/b/c
+            finite numbers; --out a writable folder (so are ``--out/abc_study``, and
+            ``--out/abc_study.md`` not a folder).
+    """
+    from experiments import uf_study  # noqa: PLC0415
+
+    for option in ("--seeds", "--chunk", "--evaluations", "--num-particles", "--archive-size"):
+        _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
+    funcs = args.functions
+    if not funcs or len(set(funcs)) != len(funcs) or any(isinstance(k, bool) or k not in UFS for k in funcs):
+        raise ValueError(f"--functions must be distinct integers in 1-10, got {funcs!r}")
+    for option in ("--grid-a", "--grid-b", "--grid-c"):
+        values = getattr(args, option[2:].replace("-", "_"))
+        if not values or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            raise ValueError(f"{option} must be finite numbers, got {values!r}")
+    _args.out_dir("--out", args.out)
+    _args.out_dir("--out", Path(args.out) / "abc_study")
+    _args.out_file("--out", Path(args.out) / "abc_study.md")
+    iters = uf_study.iterations("r2smmopso", args.evaluations, args.num_particles, args.archive_size)
+    return iters, sorted(funcs)
 
 
 def _configs(args) -> list[tuple[float, float, float]]:
@@ -64,83 +102,92 @@ def _configs(args) -> list[tuple[float, float, float]]:
     return out
 
 
-def _params(chunk: list, size: int):
-    """(a, b, c) of a chunk as r2smmopso.Params, padded to ``size`` configs (same shape: no re-compile),
-    and the vmap axes (a, b, c batched, the rest shared)."""
+def _compute_chunk(chunk: list, seeds: list[int], P: int, A: int, iters: int, functions: list[int]) -> dict:
+    """Every config of ``chunk`` on ``functions`` x ``seeds``, one config after another (same compile)."""
     import jax.numpy as jnp  # noqa: PLC0415
 
-    from jaxplan.moo import r2smmopso  # noqa: PLC0415
-
-    padded = chunk + [chunk[-1]] * (size - len(chunk))
-    abc = np.asarray(padded, np.float32)
-    params = r2smmopso.Params(a=jnp.asarray(abc[:, 0]), b=jnp.asarray(abc[:, 1]), c=jnp.asarray(abc[:, 2]))
-    axes = r2smmopso.Params(**{**{f: None for f in ("c_low", "c_high", "p_pbest", "mutation_rate", "pbi_theta",
-                                                     "eta_c", "p_c", "eta_m", "p_m")},
-                               "a": 0, "b": 0, "c": 0})
-    return params, axes
-
-
-def _compute_chunk(chunk: list, size: int, seeds: list[int], P: int, A: int, iters: int, cache: dict) -> dict:
     from experiments import uf_study  # noqa: PLC0415
     from jaxplan.moo import r2smmopso  # noqa: PLC0415
 
-    params, axes = _params(chunk, size)
-    out, timing = uf_study.run_uf(r2smmopso, params, seeds, num_particles=P, archive_size=A,
-                                  num_iterations=iters, param_axes=axes, runner_cache=cache)
+    params = [r2smmopso.Params(*(jnp.asarray(v, jnp.float32) for v in cfg)) for cfg in chunk]
+    out, timing = uf_study.run_configs(r2smmopso, params, seeds, num_particles=P, archive_size=A,
+                                       num_iterations=iters, runner_cache=_RUNNERS, functions=functions)
     return {"configs": chunk, "timing": timing,
-            "runs": {str(k): {key: v[: len(chunk)].tolist() for key, v in d.items()} for k, d in out.items()}}
+            "runs": {str(k): {key: v.tolist() for key, v in d.items()} for k, d in out.items()}}
+
+
+def _validator(chunk: list, seeds: list[int], functions: list[int]):
+    """The structure check of a chunk (``_chunks.load_or_compute(validate=...)``)."""
+    from jaxplan import provenance  # noqa: PLC0415
+
+    shape = (len(chunk), len(seeds))
+
+    def validate(d: dict) -> str | None:
+        if d.get("configs") != provenance.to_jsonable(chunk):
+            return "its configs are not this chunk's"
+        if not isinstance(d.get("timing"), dict) or not all(
+                isinstance(t, dict) and {"run_s", "compile_s", "evaluations"} <= set(t) for t in d["timing"].values()):
+            return "no timing per objective group"
+        runs = d.get("runs")
+        if not isinstance(runs, dict) or sorted(runs) != sorted(str(k) for k in functions):
+            return f"runs are not for UF {functions}"
+        for k, r in runs.items():
+            for key in ("hv", "igd", "evaluations"):
+                v = np.asarray(r.get(key) if isinstance(r, dict) else None, dtype=object)
+                if v.shape != shape or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                               for x in v.ravel()):
+                    return f"runs[{k!r}][{key!r}] is not {shape[0]} x {shape[1]} numbers"
+        return None
+
+    return validate
 
 
 def run(args) -> int:
+    """Run the study (see the module docstring); checks the options first (:func:`check_arguments`)."""
     import jaxplan  # noqa: F401  (XLA flags before jax)
-    from jaxplan import moo
+    from experiments import uf_study  # noqa: PLC0415
 
     if args.full:
         args.evaluations, args.num_particles, args.archive_size = 300_000, 100, 100
-    if args.seeds < 1 or args.chunk < 1:
-        raise ValueError("--seeds and --chunk must be >= 1")
+    iters, functions = check_arguments(args)
     P, A = args.num_particles, args.archive_size
-    iters = moo.iterations_for_budget("r2smmopso", args.evaluations, P, A)
     grid = (tuple(args.grid_a), tuple(args.grid_b), tuple(args.grid_c))
     cfgs = _configs(args)
     config = {"evaluations": args.evaluations, "num_particles": P, "archive_size": A,
               "num_iterations": iters, "seeds": args.seeds, "dtype": "float32",
-              "configs": cfgs, "groups": GROUPS, "chunk": args.chunk}
+              "configs": cfgs, "groups": GROUPS, "functions": functions, "batch": "one config per call"}
     folder = args.out / "abc_study"
     seeds = list(range(args.seeds))
-    tag = f"e{args.evaluations}_p{P}_a{A}_s{args.seeds}_g{len(cfgs)}"
-    cache: dict = {}
+    tag = f"e{args.evaluations}_p{P}_a{A}_s{args.seeds}_g{len(cfgs)}" + (
+        "" if functions == list(UFS) else "_uf" + "-".join(map(str, functions)))
     results: dict[tuple, dict] = {}
     chunks = [cfgs[i:i + args.chunk] for i in range(0, len(cfgs), args.chunk)]
     progress = Progress("abc-study", len(chunks), unit="chunks")
+    dones = []
     for ci, chunk in enumerate(chunks):
         done = _chunks.load_or_compute(
-            folder / f"chunk_{tag}_{ci:02d}.json", config | {"chunk_configs": chunk}, 0,
-            lambda: _compute_chunk(chunk, args.chunk, seeds, P, A, iters, cache),
-            extra_packages=("moocore",), tag="abc-study", on_reuse=progress.skip)
+            folder / f"chunk_{tag}_c{args.chunk}_{ci:02d}.json", config | {"chunk_configs": chunk}, 0,
+            lambda: _compute_chunk(chunk, seeds, P, A, iters, functions),
+            extra_packages=("moocore",), tag="abc-study", on_reuse=progress.skip,
+            validate=_validator(chunk, seeds, functions), sources=uf_study.SOURCES)
         progress(ci + 1)
-        for j, cfg in enumerate(done["configs"]):
+        dones.append(done)
+        for j, cfg in enumerate(chunk):
             results[tuple(cfg)] = {int(k): {key: np.asarray(v[j]) for key, v in d.items()}
                                    for k, d in done["runs"].items()}
-    _report(args, config, results, folder, tag, chunks, grid)
+    _report(args, config, results, folder, tag, _timing(dones), grid)
     return 0
 
 
-def _timing(args, folder: Path, tag: str, chunks: list) -> tuple[float, float, int]:
-    """Run s, compile s and evaluations over the chunks (from their JSON)."""
-    from jaxplan import provenance  # noqa: PLC0415
-
-    wall, comp, evals = 0.0, 0.0, 0
-    for ci in range(len(chunks)):
-        d = provenance.read_json(folder / f"chunk_{tag}_{ci:02d}.json")
-        for t in d["timing"].values():
-            wall += t["run_s"]
-            comp += t["compile_s"]
-            evals += t["evaluations"] * len(d["configs"]) // args.chunk
+def _timing(dones: list[dict]) -> tuple[float, float, int]:
+    """Run s, compile s and evaluations over the chunks (as loaded or computed)."""
+    wall = sum(t["run_s"] for d in dones for t in d["timing"].values())
+    comp = sum(t["compile_s"] for d in dones for t in d["timing"].values())
+    evals = sum(int(t["evaluations"]) for d in dones for t in d["timing"].values())
     return wall, comp, evals
 
 
-def _summarise(results: dict, timing: tuple) -> tuple[dict, np.ndarray, dict]:
+def _summarise(results: dict, timing: tuple, functions: list[int]) -> tuple[dict, np.ndarray, dict]:
     """The summary dict, the win mask of the four groups (groups x UF) and the relative HV per config."""
     wall, comp, evals = timing
     summary = {"groups": {}, "grid": {}, "wins": {}, "run_s": wall, "compile_s": comp,
@@ -150,24 +197,24 @@ def _summarise(results: dict, timing: tuple) -> tuple[dict, np.ndarray, dict]:
         r = results[cfg]
         summary["groups"][name] = {str(k): {"hv_mean": float(r[k]["hv"].mean()),
                                             "hv_std": float(r[k]["hv"].std(ddof=1)) if len(r[k]["hv"]) > 1 else 0.0,
-                                            "igd_mean": float(r[k]["igd"].mean())} for k in UFS}
-        means[name] = np.array([r[k]["hv"].mean() for k in UFS])
+                                            "igd_mean": float(r[k]["igd"].mean())} for k in functions}
+        means[name] = np.array([r[k]["hv"].mean() for k in functions])
     names = list(GROUPS)
     M = np.stack([means[n] for n in names])
     top = M >= M.max(0, keepdims=True) - 1e-12  # ties: a win for every tied group
     summary["wins"] = {n: int(top[i].sum()) for i, n in enumerate(names)}
-    gm = {c: np.array([results[c][k]["hv"].mean() for k in UFS]) for c in results}
+    gm = {c: np.array([results[c][k]["hv"].mean() for k in functions]) for c in results}
     best = np.max(np.stack(list(gm.values())), axis=0)
     # functions where even the best config has HV < 0.01 (nothing reaches the front's box) are
     # noise for a ratio: leave them out of the relative score
     scored = best >= 0.01
     safe = np.where(scored, best, 1.0)
-    rel = {c: float(np.mean((v / safe)[scored])) for c, v in gm.items()}
-    summary["relative_hv_functions"] = [k for k, s_ in zip(UFS, scored) if s_]
+    rel = {c: float(np.mean((v / safe)[scored])) if scored.any() else float("nan") for c, v in gm.items()}
+    summary["relative_hv_functions"] = [k for k, s_ in zip(functions, scored) if s_]
     for c, v in gm.items():
         summary["grid"][str(list(c))] = {"hv_mean_per_uf": v.tolist(), "mean_relative_hv": rel[c]}
     summary["grid_best_overall"] = list(max(rel, key=rel.get))
-    summary["grid_best_per_uf"] = {str(k): list(max(gm, key=lambda c: gm[c][i])) for i, k in enumerate(UFS)}
+    summary["grid_best_per_uf"] = {str(k): list(max(gm, key=lambda c: gm[c][i])) for i, k in enumerate(functions)}
     return summary, top, rel
 
 
@@ -205,6 +252,7 @@ def _markdown_groups(args, config: dict, summary: dict, top: np.ndarray, tag: st
     cmd = ("jaxplan abc-study" + (" --full" if args.full else
            f" --evaluations {args.evaluations} --num-particles {args.num_particles} "
            f"--archive-size {args.archive_size}") + f" --seeds {args.seeds}"
+           + ("" if config["functions"] == list(UFS) else " --functions " + " ".join(map(str, config["functions"])))
            + ("" if args.no_grid else " --grid-a " + " ".join(f"{a:g}" for a in ga)
               + " --grid-b " + " ".join(f"{b:g}" for b in gb)
               + " --grid-c " + " ".join(f"{c:g}" for c in gc)))
@@ -227,7 +275,7 @@ def _markdown_groups(args, config: dict, summary: dict, top: np.ndarray, tag: st
         "| UF | " + " | ".join(names) + " |",
         "|---|" + "---|" * len(names),
     ]
-    for i, k in enumerate(UFS):
+    for i, k in enumerate(config["functions"]):
         cells = []
         for j, n in enumerate(names):
             g = summary["groups"][n][str(k)]
@@ -238,7 +286,7 @@ def _markdown_groups(args, config: dict, summary: dict, top: np.ndarray, tag: st
               + ", ".join(f"{n}: {w}" for n, w in wins.items()), ""]
     g1 = wins[names[0]]
     lines.append(
-        f"The paper's group (0.25, 0.65, 2) wins {g1} of 10 functions here"
+        f"The paper's group (0.25, 0.65, 2) wins {g1} of {len(config['functions'])} functions here"
         + (" - the most, as the paper reports." if g1 == max(wins.values()) else
            " - NOT the most; at this budget another group wins more functions than the paper's."))
     return lines
@@ -265,11 +313,11 @@ def _markdown_grid(summary: dict, rel: dict, tag: str, grid: tuple) -> list[str]
     return lines
 
 
-def _report(args, config, results, folder, tag, chunks, grid) -> None:
+def _report(args, config, results, folder, tag, timing, grid) -> None:
     from jaxplan import provenance  # noqa: PLC0415
 
-    wall, comp, evals = timing = _timing(args, folder, tag, chunks)
-    summary, top, rel = _summarise(results, timing)
+    wall, comp, evals = timing
+    summary, top, rel = _summarise(results, timing, config["functions"])
     provenance.write_json(folder / f"summary_{tag}.json",
                           {"summary": summary, "meta": provenance.metadata(config, seed=0, extra_packages=("moocore",))})
     if not args.no_grid:
@@ -279,7 +327,7 @@ def _report(args, config, results, folder, tag, chunks, grid) -> None:
         lines += _markdown_grid(summary, rel, tag, grid)
     lines += ["", "## Time",
               "", f"Total run time {wall:.0f} s plus compile {comp:.0f} s for {evals:,} evaluations "
-              f"({evals / wall:,.0f} evaluations/s) on a shared 2-core CPU machine with other jobs "
+              f"({evals / max(wall, 1e-9):,.0f} evaluations/s) on a shared 2-core CPU machine with other jobs "
               "running (not a benchmark; see `experiments/bench_moo.py`).", ""]
     provenance.write_text(args.out / "abc_study.md", "\n".join(lines))
     print("\n".join(lines))

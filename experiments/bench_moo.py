@@ -29,18 +29,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="our optimisers to time (default: the paper's and the NSGA-II that pymoo also has)")
 
 
+def check_arguments(args) -> dict[str, int]:
+    """Check the options before any work.
+
+    Returns:
+        The iterations of the budget per optimiser in --optimizers.
+
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --seeds, --evaluations,
+            --num-particles, --archive-size, --repeats integers >= 1; --evaluations at least the
+            initial swarm plus one iteration of each optimiser (and two populations, for pymoo);
+            --out a file path in a writable folder (not a folder).
+    """
+    from experiments import _args, uf_study  # noqa: PLC0415
+
+    for option in ("--seeds", "--evaluations", "--num-particles", "--archive-size", "--repeats"):
+        _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
+    P, A = args.num_particles, args.archive_size
+    iters = {name: uf_study.iterations(name, args.evaluations, P, A) for name in args.optimizers}
+    if args.evaluations < 2 * P:
+        raise ValueError(f"--evaluations must be an integer >= {2 * P} for pymoo's NSGA-II with "
+                         f"--num-particles {P} (two populations), got {args.evaluations}")
+    _args.out_file("--out", args.out)
+    return iters
+
+
 def run(args) -> int:
+    """Time the optimisers (see the module docstring); checks the options first (:func:`check_arguments`)."""
     import jaxplan  # noqa: F401
     import jax
     import jax.numpy as jnp
     import numpy as np
 
     from experiments import uf_study
-    from experiments.uf_comparison import pymoo_nsga2_runs
+    from experiments.uf_study import pymoo_nsga2_runs
     from jaxplan import moo, provenance
 
-    if args.seeds < 1 or args.repeats < 1:
-        raise ValueError("--seeds and --repeats must be >= 1")
+    iters_of = check_arguments(args)
     if args.float64:
         jax.config.update("jax_enable_x64", True)
     dt = jnp.float64 if args.float64 else jnp.float32
@@ -52,7 +77,7 @@ def run(args) -> int:
     out = {"config": config, "ours": {}}
     for name in args.optimizers:
         mod = moo.optimizer(name)
-        iters = moo.iterations_for_budget(name, args.evaluations, P, A)
+        iters = iters_of[name]
         f = jax.jit(jax.vmap(functools.partial(mod.run, num_particles=P, archive_size=A,
                                                num_iterations=iters), in_axes=(0, None, None)))
         t0 = time.perf_counter()

@@ -8,8 +8,8 @@ default SBX eta 15 / p 0.9 and PM eta 20, duplicate elimination on) runs the 200
 another on the host, its objective being the same UF functions (jitted JAX in JAX's default float:
 float32 unless JAX_ENABLE_X64=1; checked against pygmo), handed to pymoo as float64 arrays. HV uses PlatEMO's normalisation (reference 1.1 x the true front's nadir), IGD is
 against 10,000 true-front points. Per-algorithm JSON under results/uf_comparison/ (pymoo's: one per
-UF function) is reused when its config, seed and jaxplan sources match (resume); --full runs the
-CEC 2009 budget (300,000 evaluations, 100 / 100).
+UF function) is reused when it is intact and its config, seed and sources match (resume,
+``experiments/_chunks.py``); --full runs the CEC 2009 budget (300,000 evaluations, 100 / 100).
 """
 
 from __future__ import annotations
@@ -21,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments import _chunks
+from experiments import _args, _chunks, uf_study
 from experiments._log import log
+from experiments.uf_study import pymoo_nsga2_runs
 from jaxplan import moo
 
 OURS = tuple(moo.OPTIMIZERS)
@@ -42,45 +43,62 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="CEC 2009 protocol: 300,000 evaluations, 100 particles, archive 100")
 
 
-def pymoo_nsga2_runs(k: int, seeds, evaluations: int, pop: int):
-    """pymoo NSGA-II on UFk for each seed -> (hv, igd, evaluations, wall seconds)."""
-    import jax
-    import jax.numpy as jnp
-    from pymoo.algorithms.moo.nsga2 import NSGA2
-    from pymoo.core.problem import Problem as PymooProblem
-    from pymoo.optimize import minimize
+def check_arguments(args) -> dict[str, int]:
+    """Check the options before any work (after --full has set the budget).
 
-    from experiments import uf_study
+    Returns:
+        The iterations of the budget per optimiser of ours in --algorithms.
 
-    p = moo.uf(k)
-    f = jax.jit(jax.vmap(p.fn))
-    lo, hi = np.asarray(p.lower), np.asarray(p.upper)
-
-    class UF(PymooProblem):
-        def __init__(self):
-            super().__init__(n_var=len(lo), n_obj=p.num_objectives, xl=lo, xu=hi)
-
-        def _evaluate(self, x, out, *args, **kwargs):
-            out["F"] = np.asarray(f(jnp.asarray(x, p.lower.dtype)), np.float64)
-
-    f(jnp.asarray(np.tile(lo, (pop, 1))))  # compile the objective outside the timing
-    hv, ig, ev = [], [], []
-    t0 = time.perf_counter()
-    for s in seeds:
-        res = minimize(UF(), NSGA2(pop_size=pop), ("n_eval", evaluations), seed=int(s), verbose=False)
-        F = np.atleast_2d(res.F)
-        hv.append(uf_study.platemo_hv(F, k))
-        ig.append(uf_study.igd_host(F, k))
-        ev.append(int(res.algorithm.evaluator.n_eval))
-    return hv, ig, ev, time.perf_counter() - t0
-
-
-def _ours(alg: str, config: dict, seeds: list[int], path: Path, args) -> dict:
-    """One of our optimisers on UF1-UF10, every seed in one batch per objective count (a chunk)."""
-    from experiments import uf_study  # noqa: PLC0415
-
+    Raises:
+        ValueError: naming the option, its value and what is allowed: --seeds, --evaluations,
+            --num-particles, --archive-size integers >= 1; --evaluations at least the initial
+            swarm plus one iteration of each algorithm (pymoo: two populations); --out a writable
+            folder (so is ``--out/uf_comparison``, and ``--out/uf_comparison.md`` is not a folder).
+    """
+    for option in ("--seeds", "--evaluations", "--num-particles", "--archive-size"):
+        _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
     P, A = args.num_particles, args.archive_size
-    iters = moo.iterations_for_budget(alg, args.evaluations, P, A)
+    iters = {a: uf_study.iterations(a, args.evaluations, P, A) for a in args.algorithms if a in OURS}
+    if "pymoo_nsga2" in args.algorithms and args.evaluations < 2 * P:
+        raise ValueError(f"--evaluations must be an integer >= {2 * P} for pymoo_nsga2 with --num-particles "
+                         f"{P} (two populations), got {args.evaluations}")
+    _args.out_dir("--out", args.out)
+    _args.out_dir("--out", Path(args.out) / "uf_comparison")
+    _args.out_file("--out", Path(args.out) / "uf_comparison.md")
+    return iters
+
+
+def _runs_validator(seeds: list[int], nested: bool):
+    """Structure check of a chunk: ``runs[k][metric]`` (``nested``) or ``chunk[metric]``: len(seeds) numbers."""
+
+    def numbers(v) -> bool:
+        return (isinstance(v, list) and len(v) == len(seeds)
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v))
+
+    def validate(d: dict) -> str | None:
+        if not nested:  # pymoo's chunk of one UF function
+            bad = [m for m in ("hv", "igd", "evaluations") if not numbers(d.get(m))]
+            if bad:
+                return f"{bad} are not {len(seeds)} numbers"
+            return None if isinstance(d.get("run_s"), (int, float)) else "no run_s"
+        runs, timing = d.get("runs"), d.get("timing")
+        if not isinstance(runs, dict) or sorted(runs) != sorted(str(k) for k in UFS):
+            return "runs are not for UF1-UF10"
+        bad = [f"{k}/{m}" for k, r in runs.items() for m in ("hv", "igd", "evaluations")
+               if not (isinstance(r, dict) and numbers(r.get(m)))]
+        if bad:
+            return f"runs {bad[:3]} are not {len(seeds)} numbers"
+        if not isinstance(timing, dict) or not all(isinstance(t, dict) and {"compile_s", "run_s"} <= set(t)
+                                                   for t in timing.values()):
+            return "no timing per objective group"
+        return None
+
+    return validate
+
+
+def _ours(alg: str, config: dict, seeds: list[int], path: Path, args, iters: int) -> dict:
+    """One of our optimisers on UF1-UF10, every seed in one batch per objective count (a chunk)."""
+    P, A = args.num_particles, args.archive_size
 
     def compute() -> dict:
         mod = moo.optimizer(alg)
@@ -91,7 +109,8 @@ def _ours(alg: str, config: dict, seeds: list[int], path: Path, args) -> dict:
                 "runs": {str(k): {key: np.asarray(v).tolist() for key, v in d.items()} for k, d in out.items()}}
 
     done = _chunks.load_or_compute(path, {**config, "num_iterations": iters}, 0, compute,
-                                   extra_packages=("moocore",), tag="uf-comparison")
+                                   extra_packages=("moocore",), tag="uf-comparison",
+                                   validate=_runs_validator(seeds, nested=True), sources=uf_study.SOURCES)
     t = done["timing"]
     log("uf-comparison", f"{alg} compile {sum(v['compile_s'] for v in t.values()):.0f}s "
         f"run {sum(v['run_s'] for v in t.values()):.0f}s")
@@ -110,7 +129,8 @@ def _pymoo(config: dict, seeds: list[int], folder: Path, tag: str, args) -> dict
     done = {"algorithm": "pymoo_nsga2", "runs": {}, "timing": {}}
     for k in UFS:
         r = _chunks.load_or_compute(folder / f"pymoo_nsga2_{tag}" / f"uf{k}.json", {**config, "uf": k}, 0,
-                                    lambda: compute(k), extra_packages=("moocore", "pymoo"), tag="uf-comparison")
+                                    lambda: compute(k), extra_packages=("moocore", "pymoo"), tag="uf-comparison",
+                                    validate=_runs_validator(seeds, nested=False), sources=uf_study.SOURCES)
         done["runs"][str(k)] = {m: r[m] for m in ("hv", "igd", "evaluations")}
         done["timing"][str(k)] = {"run_s": r["run_s"]}
     done["meta"] = provenance.metadata(config, seed=0, extra_packages=("moocore", "pymoo"))
@@ -124,8 +144,7 @@ def run(args) -> int:
 
     if args.full:
         args.evaluations, args.num_particles, args.archive_size = 300_000, 100, 100
-    if args.seeds < 1:
-        raise ValueError("--seeds must be >= 1")
+    iters = check_arguments(args)
     P, A = args.num_particles, args.archive_size
     seeds = list(range(args.seeds))
     tag = f"e{args.evaluations}_p{P}_a{A}_s{args.seeds}"
@@ -136,7 +155,7 @@ def run(args) -> int:
     data = {}
     for alg in args.algorithms:
         if alg in OURS:
-            data[alg] = _ours(alg, config, seeds, folder / f"{alg}_{tag}.json", args)
+            data[alg] = _ours(alg, config, seeds, folder / f"{alg}_{tag}.json", args, iters[alg])
         else:
             data[alg] = _pymoo(config, seeds, folder, tag, args)
     _report(args, config, data, tag)

@@ -1,9 +1,15 @@
 """Batch runs of the optimisers on UF1-UF10 for the UF studies (abc-study, uf-comparison, bench-moo).
 
-A study runs one optimiser over (configs x UF functions x seeds) as one jitted, vmapped call per
-objective count (UF1-UF7 share one compile through :func:`jaxplan.moo.uf_family`, UF8-UF10
-another), and scores the final archives on the host with the PlatEMO HV normalisation
-(:func:`platemo_hv`) and IGD against :func:`jaxplan.moo.uf_front`.
+A study runs one optimiser over (UF functions x seeds) as one jitted, vmapped call per objective
+count (UF1-UF7 share one compile through :func:`jaxplan.moo.uf_family`, UF8-UF10 another), and
+scores the final archives on the host with the PlatEMO HV normalisation (:func:`platemo_hv`) and
+IGD against :func:`jaxplan.moo.uf_front`. Several configs (:func:`run_configs`) run one after
+another through the same compiled call, so a config's numbers do not depend on which configs
+share its chunk (a vmap over configs would change the batch width, and XLA's floating-point
+results with it). pymoo's NSGA-II runs on the host (:func:`pymoo_nsga2_runs`).
+
+This module is the computing code of the UF studies' chunks: its digest is part of every chunk
+(``experiments/_chunks.py``, ``sources``), so changing it invalidates them.
 """
 
 from __future__ import annotations
@@ -16,10 +22,33 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplan import moo
 from jaxplan.moo import hypervolume_host, uf_family, uf_front
 
 GROUPS = {2: tuple(range(1, 8)), 3: (8, 9, 10)}
+UFS = tuple(range(1, 11))
 FRONT_POINTS = 10_000
+SOURCES = (__file__,)  # the chunks' computing code (its digest goes into every chunk)
+
+
+def groups(functions=UFS) -> dict[int, tuple[int, ...]]:
+    """:data:`GROUPS` restricted to ``functions`` (objective count -> UF numbers), empty groups left out."""
+    out = {m: tuple(k for k in ks if k in functions) for m, ks in GROUPS.items()}
+    return {m: ks for m, ks in out.items() if ks}
+
+
+def iterations(name: str, evaluations: int, num_particles: int, archive_size: int) -> int:
+    """:func:`jaxplan.moo.iterations_for_budget`, checked for the CLI.
+
+    Raises:
+        ValueError: ``--evaluations`` below the initial swarm plus one iteration of ``name``.
+    """
+    need = num_particles + moo.optimizer(name).evaluations_per_iteration(num_particles, archive_size)
+    if evaluations < need:
+        raise ValueError(f"--evaluations must be an integer >= {need} for {name} with --num-particles "
+                         f"{num_particles} and --archive-size {archive_size} (the initial swarm and one "
+                         f"iteration), got {evaluations}")
+    return moo.iterations_for_budget(name, evaluations, num_particles, archive_size)
 
 
 @functools.cache
@@ -76,8 +105,9 @@ def score(F: np.ndarray, valid: np.ndarray, ks) -> tuple[np.ndarray, np.ndarray]
 
 
 def run_uf(module: Any, params: Any, seeds, *, num_particles: int, archive_size: int,
-           num_iterations: int, dtype=jnp.float32, param_axes: Any = None, runner_cache=None):
-    """Run ``module`` on UF1-UF10 for every seed (and config, if ``param_axes``).
+           num_iterations: int, dtype=jnp.float32, param_axes: Any = None, runner_cache=None,
+           functions=UFS):
+    """Run ``module`` on UF1-UF10 (or ``functions``) for every seed (and config, if ``param_axes``).
 
     Returns:
         dict ``k -> {"hv": (..., S), "igd": (..., S), "evaluations": (..., S)}`` and the wall time
@@ -85,9 +115,10 @@ def run_uf(module: Any, params: Any, seeds, *, num_particles: int, archive_size:
     """
     keys = jax.vmap(jax.random.key)(jnp.asarray(seeds, jnp.uint32))
     out, timing = {}, {}
-    for m, ks in GROUPS.items():
+    for m, ks in groups(functions).items():
         fam = uf_family(ks, dtype=dtype)
-        cache_key = (module.__name__, m, num_particles, archive_size, num_iterations, str(dtype))
+        cache_key = (module.__name__, ks, len(seeds), num_particles, archive_size, num_iterations, str(dtype),
+                     param_axes is None, bool(jax.config.jax_enable_x64))
         f = None if runner_cache is None else runner_cache.get(cache_key)
         t0 = time.perf_counter()
         if f is None:
@@ -108,3 +139,51 @@ def run_uf(module: Any, params: Any, seeds, *, num_particles: int, archive_size:
         timing[f"m{m}"] = {"compile_s": t1 - t0, "run_s": t2 - t1,
                            "evaluations": int(ev.sum())}
     return out, timing
+
+
+def run_configs(module: Any, configs: list, seeds, **kwargs):
+    """:func:`run_uf` for each of ``configs`` (``module.Params``) in turn, through one compiled call
+    (``runner_cache``, no vmap over configs): a config's numbers are the same whatever the others.
+
+    Returns:
+        dict ``k -> {"hv": (C, S), "igd": (C, S), "evaluations": (C, S)}`` and the timing of
+        :func:`run_uf` summed over the configs.
+    """
+    kwargs.setdefault("runner_cache", {})
+    outs, timing = [], {}
+    for params in configs:
+        out, t = run_uf(module, params, seeds, param_axes=None, **kwargs)
+        outs.append(out)
+        for g, v in t.items():
+            timing[g] = {n: timing.get(g, {}).get(n, 0) + x for n, x in v.items()}
+    stacked = {k: {key: np.stack([o[k][key] for o in outs]) for key in outs[0][k]} for k in outs[0]}
+    return stacked, timing
+
+
+def pymoo_nsga2_runs(k: int, seeds, evaluations: int, pop: int):
+    """pymoo NSGA-II on UFk for each seed -> (hv, igd, evaluations, wall seconds)."""
+    from pymoo.algorithms.moo.nsga2 import NSGA2  # noqa: PLC0415
+    from pymoo.core.problem import Problem as PymooProblem  # noqa: PLC0415
+    from pymoo.optimize import minimize  # noqa: PLC0415
+
+    p = moo.uf(k)
+    f = jax.jit(jax.vmap(p.fn))
+    lo, hi = np.asarray(p.lower), np.asarray(p.upper)
+
+    class UF(PymooProblem):
+        def __init__(self):
+            super().__init__(n_var=len(lo), n_obj=p.num_objectives, xl=lo, xu=hi)
+
+        def _evaluate(self, x, out, *args, **kwargs):
+            out["F"] = np.asarray(f(jnp.asarray(x, p.lower.dtype)), np.float64)
+
+    f(jnp.asarray(np.tile(lo, (pop, 1))))  # compile the objective outside the timing
+    hv, ig, ev = [], [], []
+    t0 = time.perf_counter()
+    for s in seeds:
+        res = minimize(UF(), NSGA2(pop_size=pop), ("n_eval", evaluations), seed=int(s), verbose=False)
+        F = np.atleast_2d(res.F)
+        hv.append(platemo_hv(F, k))
+        ig.append(igd_host(F, k))
+        ev.append(int(res.algorithm.evaluator.n_eval))
+    return hv, ig, ev, time.perf_counter() - t0
