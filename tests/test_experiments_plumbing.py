@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 
 from experiments import _chunks
@@ -44,3 +45,80 @@ def test_progress_line():
     line = p.line(3)
     assert "3/10 seeds" in line and "ETA" in line
     p(10)  # the last tenth: a log line, no error
+
+
+def test_a_bad_chunk_is_named_moved_aside_and_recomputed(tmp_path, capsys):
+    path = tmp_path / "chunk.json"
+
+    def validate(d):
+        return None if isinstance(d.get("x"), float) else "x is not a number"
+
+    _chunks.load_or_compute(path, {"a": 1}, 1, lambda: {"x": 1.5}, validate=validate)
+    chunk = json.loads(path.read_text())
+    assert chunk["provenance"]["payload_sha256"] == provenance.checksum({"x": 1.5})
+    chunk["x"] = 9.99  # tampered, checksum stale
+    path.write_text(json.dumps(chunk))
+    assert _chunks.load_or_compute(path, {"a": 1}, 1, lambda: {"x": 2.5}, validate=validate)["x"] == 2.5
+    chunk = json.loads(path.read_text())
+    chunk["x"] = "nine"  # the wrong structure, checksum made to match
+    chunk["provenance"]["payload_sha256"] = provenance.checksum(_chunks.payload_of(chunk))
+    path.write_text(json.dumps(chunk))
+    assert _chunks.load(path, {"a": 1}, 1, validate=validate) is None and path.exists()  # load alone keeps it
+    assert _chunks.load_or_compute(path, {"a": 1}, 1, lambda: {"x": 3.5}, validate=validate)["x"] == 3.5
+    rejected = sorted(p.name for p in (tmp_path / "rejected").iterdir())
+    assert rejected == ["chunk.1.json", "chunk.2.json"]
+    assert json.loads((tmp_path / "rejected" / "chunk.1.json").read_text())["x"] == 9.99
+    err = capsys.readouterr().err
+    assert f"{path} is not reused: a wrong checksum" in err and "the wrong structure (x is not a number)" in err
+    assert str(tmp_path / "rejected" / "chunk.2.json") in err
+
+
+def test_result_files_honour_the_umask(tmp_path):
+    import os
+    import stat
+
+    old = os.umask(0o027)
+    try:
+        p = provenance.write_json(tmp_path / "r.json", {"x": 1})
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(p.stat().st_mode) == 0o640
+    assert not [f for f in tmp_path.iterdir() if f.name.endswith(".tmp")]
+
+
+@contextlib.contextmanager
+def float32_jax():
+    """JAX's default float32 inside (the tests switch float64 on), restored after."""
+    import jax
+
+    old = bool(jax.config.jax_enable_x64)
+    jax.config.update("jax_enable_x64", False)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_x64", old)
+
+
+def _per_config_runs(folder):
+    out = {}
+    for f in sorted((folder / "abc_study").glob("chunk_*.json")):
+        d = json.loads(f.read_text())
+        for j, cfg in enumerate(d["configs"]):
+            out[json.dumps(cfg)] = {k: {m: v[j] for m, v in r.items()} for k, r in d["runs"].items()}
+    return out
+
+
+def test_abc_study_results_do_not_depend_on_chunk(tmp_path):
+    """Same (config, seed) numbers, byte for byte, with --chunk 1 and --chunk 3 (4 configs: 3 + 1)."""
+    from jaxplan import cli
+
+    tiny = ["--seeds", "2", "--evaluations", "52", "--num-particles", "4", "--archive-size", "4",
+            "--functions", "2", "4", "--no-grid"]
+    with float32_jax():  # as the CLI runs it (the test session runs float64)
+        for c in (1, 3):
+            assert cli.main(["abc-study", "--out", str(tmp_path / f"c{c}"), *tiny, "--chunk", str(c)]) == 0
+    one, three = _per_config_runs(tmp_path / "c1"), _per_config_runs(tmp_path / "c3")
+    assert len(one) == 4 and json.dumps(one, sort_keys=True) == json.dumps(three, sort_keys=True)
+    assert any(h > 0 for r in one.values() for h in r["2"]["hv"])  # not trivially equal zeros
+    md = [(tmp_path / f"c{c}" / "abc_study.md").read_text().split("## Time")[0] for c in (1, 3)]
+    assert md[0] == md[1]  # the same tables and "functions won" line
