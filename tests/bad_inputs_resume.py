@@ -210,7 +210,7 @@ def _before_work(name: str, argv: list[str], argument: str, match: str | None = 
             t0 = time.perf_counter()
             inner(name, [*argv, "--out", str(target)], argument, match).check()
             assert time.perf_counter() - t0 < 20, "rejected only after some work"
-            assert not target.exists() or target.is_file(), "something was written before the rejection"
+            assert not target.exists(), "something was written before the rejection"
 
     return flags(name, check)
 
