@@ -17,7 +17,7 @@ import numpy as np
 
 from jaxplan import planner
 from jaxplan._checks import bad_value, is_concrete
-from jaxplan.prediction.camera import _check_key
+from jaxplan.prediction.camera import Camera, _check_key
 from jaxplan.realtime.config import Config
 from jaxplan.realtime.loop import Loop, make_loop
 from jaxplan.realtime.trace import Trace
@@ -67,6 +67,8 @@ def _check_scenario(what: str, sc: Scenario, config: Config, lead: tuple) -> Non
         if not np.all(np.isfinite(r)) or np.any(mask & ~(r > 0)):
             raise bad_value(f"{what}.obstacle_radius", r, "finite, and > 0 for every unmasked obstacle (m)")
     cam = sc.camera
+    if not isinstance(cam, Camera):
+        raise bad_value(f"{what}.camera", type(cam), "a jaxplan.prediction.camera.Camera")
     drop = np.asarray(cam.dropout_prob, float) if is_concrete(cam.dropout_prob) else 0.0
     if not np.all((drop >= 0) & (drop < 1)):
         raise bad_value(f"{what}.camera.dropout_prob", cam.dropout_prob, "in [0, 1)")
