@@ -95,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
     report = sim.validate(trace, scenario, robot=robot, rate_hz=1000.0)
     dense = trace.executed(1000.0)
     summary = _summary(args, trace, timing, report, dense, first, before, after)
+    provenance.write_json(f"{out}/summary.json", summary)  # the numbers first: a figure may still fail
     _write_outputs(args, trace, scenario, robot, dense, summary)
     summary["wall_s"] = time.perf_counter() - t_start
     provenance.write_json(f"{out}/summary.json", summary)
@@ -176,7 +177,7 @@ def _summary(args, trace, timing, report, dense, first, before, after) -> dict:
 
 def _write_outputs(args, trace, scenario, robot, dense, summary) -> None:
     """Write the run's files into ``args.out``: trajectory.npz and the figures (summary.json is
-    written last, by :func:`run`)."""
+    written before them and again, with the wall time, after them, by :func:`run`)."""
     import jax.numpy as jnp  # noqa: PLC0415
     import numpy as np  # noqa: PLC0415
 
@@ -197,7 +198,12 @@ def _write_outputs(args, trace, scenario, robot, dense, summary) -> None:
     if not getattr(args, "no_animation", False):
         from experiments import animation  # noqa: PLC0415
 
-        animation.write_animation(trace, scenario, f"{out}/animation.gif", robot=robot)
+        try:
+            animation.write_animation(trace, scenario, f"{out}/animation.gif", robot=robot)
+        except ValueError as err:  # too large even at the smallest dpi: the run's numbers stand
+            from experiments._log import log  # noqa: PLC0415
+
+            log("demo", f"animation.gif not written: {err}")
 
 
 def _print_report(args, summary, report, timing, first) -> None:
