@@ -31,6 +31,32 @@ def nonneg_int(option: str, value) -> int:
     return value
 
 
+def at_least(option: str, value, lo: int) -> int:
+    """``value`` is an integer >= ``lo``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise _bad(option, value, f"an integer >= {lo}")
+    return value
+
+
+def int_list(option: str, text: str, lo: int = 1) -> list[int]:
+    """The integers of a comma-separated option (``"1,1000,100000"``), each >= ``lo``."""
+    parts = [v.strip() for v in str(text).split(",") if v.strip()]
+    try:
+        values = [int(v) for v in parts]
+    except ValueError:
+        values = []
+    if not values or min(values) < lo:
+        raise _bad(option, text, f"comma-separated integers >= {lo}")
+    return values
+
+
+def nonneg_float(option: str, value, unit: str = "") -> float:
+    """``value`` is a finite number >= 0."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+        raise _bad(option, value, "a finite number >= 0" + (f" ({unit})" if unit else ""))
+    return float(value)
+
+
 def positive_float(option: str, value, unit: str = "") -> float:
     """``value`` is a finite number > 0."""
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -53,7 +79,9 @@ def out_dir(option: str, path) -> Path:
     probe = p
     while not probe.exists():
         probe = probe.parent
-    if not probe.is_dir() or not _writable(probe):
+    if not probe.is_dir():
+        raise _bad(option, str(path), f"a folder path ({probe} is a file)")
+    if not _writable(probe):
         raise _bad(option, str(path), f"a writable folder ({probe} is not writable)")
     return p
 
@@ -75,7 +103,9 @@ def out_file(option: str, path) -> Path:
     folder = p.parent
     while not folder.exists():
         folder = folder.parent
-    if not folder.is_dir() or not _writable(folder):
+    if not folder.is_dir():
+        raise _bad(option, str(path), f"a file path in a folder ({folder} is a file)")
+    if not _writable(folder):
         raise _bad(option, str(path), f"a file in a writable folder ({folder} is not writable)")
     if p.exists() and not os.access(p, os.W_OK):
         raise _bad(option, str(path), "a writable file")

@@ -17,6 +17,7 @@ import jax
 import numpy as np
 
 from experiments import _args
+from experiments._args import at_least
 from jaxplan import metrics, provenance, realtime, scenarios, sim
 
 
@@ -33,13 +34,6 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, seeds: int = 20) -> None:
     p.add_argument("--segments", type=int, default=3, help="quintic segments per plan")
     p.add_argument("--samples", type=int, default=8, help="clearance samples per segment")
     p.add_argument("--sim-rate", type=float, default=1000.0, help="MuJoCo check rate (Hz)")
-
-
-def at_least(option: str, value, lo: int) -> int:
-    """``value`` is an integer >= ``lo`` (ValueError naming ``option`` otherwise)."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-        raise ValueError(f"{option} must be an integer >= {lo}, got {value!r}")
-    return value
 
 
 def check_loop_arguments(args) -> None:

@@ -41,18 +41,3 @@ def time_host(fn: Callable, *args: Any, repeats: int = 3) -> float:
     return float(np.median(times))
 
 
-def int_list(option: str, text: str, lo: int = 1) -> list[int]:
-    """The integers of a comma-separated option (``"1,1000,100000"``), each >= ``lo``.
-
-    Raises:
-        ValueError: naming ``option``, its value and what is allowed (an empty list, an entry
-            that is not an integer, or one below ``lo``).
-    """
-    parts = [v.strip() for v in str(text).split(",") if v.strip()]
-    try:
-        values = [int(v) for v in parts]
-    except ValueError:
-        values = []
-    if not values or min(values) < lo:
-        raise ValueError(f"{option} must be comma-separated integers >= {lo}, got {text!r}")
-    return values

@@ -97,7 +97,7 @@ def check_arguments(args: argparse.Namespace) -> list[int]:
             integers >= 1, --mj-loop-max >= 0, --out a file path in a writable folder.
     """
     from experiments import _args  # noqa: PLC0415
-    from experiments._timing import int_list  # noqa: PLC0415
+    from experiments._args import int_list  # noqa: PLC0415
 
     batches = int_list("--batches", args.batches)
     _args.nonneg_int("--mj-loop-max", args.mj_loop_max)

@@ -169,7 +169,7 @@ def check_arguments(args: argparse.Namespace) -> tuple[list[int], list[int]]:
             parts folder ``<out>_parts/`` a writable folder.
     """
     from experiments import _args  # noqa: PLC0415
-    from experiments._timing import int_list  # noqa: PLC0415
+    from experiments._args import int_list  # noqa: PLC0415
 
     problem_counts, node_counts = int_list("--problems", args.problems), int_list("--nodes", args.nodes)
     for option in ("--particles", "--split-problems", "--plans", "--dense", "--chunk"):

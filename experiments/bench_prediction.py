@@ -150,7 +150,7 @@ def check_arguments(args) -> list[int]:
             --out a file path in a writable folder.
     """
     from experiments import _args  # noqa: PLC0415
-    from experiments._timing import int_list  # noqa: PLC0415
+    from experiments._args import int_list  # noqa: PLC0415
 
     sizes = int_list("--obstacles", args.obstacles)
     for option in ("--frames", "--forecast-points", "--repeats", "--arima-calls"):

@@ -47,8 +47,8 @@ def check_arguments(args: argparse.Namespace) -> tuple[list[int], list[str]]:
             --particles, --iterations and --repeats >= 1, --out a file path in a writable folder.
     """
     from experiments import _args  # noqa: PLC0415
-    from experiments._loop_study import at_least  # noqa: PLC0415
-    from experiments._timing import int_list  # noqa: PLC0415
+    from experiments._args import at_least  # noqa: PLC0415
+    from experiments._args import int_list  # noqa: PLC0415
 
     batches = int_list("--batches", args.batches)
     modes = [m.strip() for m in str(args.modes).split(",") if m.strip()]

@@ -55,7 +55,7 @@ def check_arguments(args: argparse.Namespace) -> None:
             existing file, nor under one) in which none of :data:`OUTPUTS` is a folder.
     """
     from experiments import _args  # noqa: PLC0415
-    from experiments._loop_study import at_least  # noqa: PLC0415
+    from experiments._args import at_least  # noqa: PLC0415
 
     at_least("--frames", args.frames, 2)
     _args.positive_int("--particles", args.particles)

@@ -54,7 +54,7 @@ CASES = [
     _in_tmp("cli/demo-out-is-an-existing-file", ["demo", "--out", "TMP/f"], "--out", "existing file",
             files={"f": "x"}),
     cli_rejects("cli/demo-out-unwritable-proc", ["demo", "--out", "/proc/demo"], "--out", "not writable"),
-    _in_tmp("cli/demo-out-under-a-file", ["demo", "--out", "TMP/f/demo"], "--out", "not writable",
+    _in_tmp("cli/demo-out-under-a-file", ["demo", "--out", "TMP/f/demo"], "--out", "is a file",
             files={"f": "x"}),
     _in_tmp("cli/demo-output-file-is-a-folder", ["demo", "--out", "TMP"], "--out", "existing folder",
             folders=("summary.json",)),
