@@ -17,7 +17,7 @@ from jaxplan import planner, realtime, scenarios
 from jaxplan import trajectory as tr
 from jaxplan.prediction import camera
 
-from bad_inputs_common import rejects
+from bad_inputs_common import flags, rejects
 
 NAN, INF = float("nan"), float("inf")
 ROBOT = jaxplan.irb120()
@@ -284,4 +284,17 @@ RUN = [
             lambda: realtime.problem_at({"frames": None}, _scenario(), realtime.Config(), 0), "trace", "Trace"),
 ]
 
-CASES = CONFIG + REPLAN + PROBLEM + FORECAST + TRAJECTORY + DECODE + SCENARIOS + CAMERA + RUN
+def _uf_family_keeps_float32():
+    """x64 on (as in these tests) and a float32 UF family: every branch stays float32 (lax.switch
+    raised a branch-type error, so ``JAX_ENABLE_X64=1 jaxplan abc-study`` crashed)."""
+    from jaxplan.moo import uf_family  # noqa: PLC0415
+
+    fam = uf_family(range(1, 8), 30, jnp.float32)
+    x = jnp.full((30,), 0.3, jnp.float32)
+    out = jax.vmap(lambda d: fam.fn(x, d))(fam.data)
+    assert out.dtype == jnp.float32 and bool(jnp.all(jnp.isfinite(out)))
+
+
+MOO = [flags("library/uf-family-float32-under-x64", _uf_family_keeps_float32)]
+
+CASES = MOO + CONFIG + REPLAN + PROBLEM + FORECAST + TRAJECTORY + DECODE + SCENARIOS + CAMERA + RUN

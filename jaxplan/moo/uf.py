@@ -231,8 +231,11 @@ def uf_front(k: int, n: int = 1000) -> np.ndarray:
 def _family_fn(m):
     ks = [k for k in _FNS if (3 if k >= 8 else 2) == m]
 
+    def cast(f):  # every branch in x's dtype (lax.switch needs one output type; with x64 on,
+        return lambda x: f(x).astype(x.dtype)  # a float64 constant would promote a float32 branch)
+
     def fn(x, data):
-        return lax.switch(data - ks[0], [_FNS[k] for k in ks], x)
+        return lax.switch(data - ks[0], [cast(_FNS[k]) for k in ks], x)
 
     return fn
 
