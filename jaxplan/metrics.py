@@ -138,11 +138,19 @@ def loop_counts(frames) -> dict[str, Any]:
     Returns:
         ``replans``, ``fallbacks``, ``triggered_frames`` (counts), ``first_event_frame`` and
         ``first_event_t`` (s) of the first plan switch (None without one),
-        ``min_true_clearance_m`` and ``min_predicted_clearance_m`` (m, over frames).
+        ``min_true_clearance_m`` and ``min_predicted_clearance_m`` (m, over frames; -inf with
+        an unsafe frame), and, where the frames record them, ``unsafe_frames`` (frames flagged
+        unsafe: a non-finite obstacle) and ``gated_measurements`` (measurements the KF's
+        innovation gate rejected, over frames and obstacles).
     """
     f = frames
     replanned, fallback = np.asarray(f.replanned), np.asarray(f.fallback)
     ev = plan_switches(replanned, fallback)
+    extra = {}
+    if getattr(f, "unsafe", None) is not None:
+        extra["unsafe_frames"] = int(np.asarray(f.unsafe).sum())
+    if getattr(f, "gated", None) is not None:
+        extra["gated_measurements"] = int(np.asarray(f.gated).sum())
     return {
         "min_true_clearance_m": float(np.min(np.asarray(f.true_clearance))),
         "min_predicted_clearance_m": float(np.min(np.asarray(f.predicted_clearance))),
@@ -151,6 +159,7 @@ def loop_counts(frames) -> dict[str, Any]:
         "triggered_frames": int(np.asarray(f.triggered).sum()),
         "first_event_frame": int(ev[0]) if ev.size else None,
         "first_event_t": float(np.asarray(f.t)[ev[0]]) if ev.size else None,
+        **extra,
     }
 
 

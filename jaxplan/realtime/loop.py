@@ -7,6 +7,16 @@ and jittable, and vmap over scenarios and keys. ``loop.inputs(key, scenario)`` s
 camera for a whole run (:class:`FrameInputs` stacked over frames); a real robot feeds its own
 measurements instead. The frame step is the paper's Fig. 4, in pieces: :func:`_advance`,
 :func:`_sense`, :func:`_forecast`, :func:`_check_plan`, :func:`_decide`.
+
+Non-finite data never pass as "no obstacle" (docs/design.md, "The real-time loop"): a NaN/inf
+camera frame, or one with a bad covariance, is a missed frame (the KF predicts through it); a
+measurement outside the KF's innovation gate is rejected and recorded (``Frame.gated``). A frame
+is *unsafe* (``Frame.unsafe``) when an unmasked obstacle has a non-finite radius, a started
+track with a non-finite state, covariance or forecast, or (simulation only) a non-finite true
+position in the scenario. An unsafe frame counts as in contact (predicted clearance -inf) and
+adopts a plain stop (:func:`jaxplan.realtime.stop_plan`; the optimiser's plans are not used, a
+fallback stop already active is kept); the bad obstacle stays out of the forecast, so no NaN
+reaches the optimiser.
 """
 
 from __future__ import annotations
@@ -24,7 +34,7 @@ from jaxplan import trajectory as tr
 from jaxplan.prediction import camera as camera_mod
 from jaxplan.prediction import kalman
 from jaxplan.realtime.config import Config
-from jaxplan.realtime.policy import fallback_plan, initial_plan, seed_candidates
+from jaxplan.realtime.policy import fallback_plan, initial_plan, seed_candidates, stop_plan
 from jaxplan.realtime.trace import Frame, Trace
 from jaxplan.robot import Robot, irb120
 from jaxplan.scenarios import Scenario, obstacle_state
@@ -161,14 +171,17 @@ class Loop(NamedTuple):
         t = inputs.frame.astype(dtype) / self.config.frame_rate
         lead = self.lead_times()
         q, qd, qdd = _advance(state, t)
-        tracks, last_z = _sense(self, state, inputs)
-        fc, estimate = _forecast(self, tracks, last_z, scenario, lead)
-        pred, at_goal, triggered = _check_plan(self, state, t, q, fc, lead)
-        problem = self.problem(scenario, q, qd, qdd, fc)
-        do = triggered & ~at_goal
-        d = _decide(self, state, inputs.key, t, problem, do)
-        replanned, fell_back = do & d.feasible, do & ~d.feasible
+        tracks, last_z, gated = _sense(self, state, inputs)
+        fc, estimate, bad = _forecast(self, tracks, last_z, scenario, lead)
         p_true, _ = obstacle_state(scenario, t)
+        # the simulated world itself has no place for an obstacle: unsafe, never "absent"
+        bad = bad | (scenario.obstacle_mask & ~jnp.all(jnp.isfinite(p_true), axis=-1))
+        unsafe = jnp.any(bad)
+        pred, at_goal, triggered = _check_plan(self, state, t, q, fc, lead, unsafe)
+        problem = self.problem(scenario, q, qd, qdd, fc)
+        do = triggered & ~at_goal & ~(unsafe & state.fallback)  # a stop in progress is kept
+        d = _decide(self, state, inputs.key, t, problem, do, unsafe)
+        replanned, fell_back = do & d.feasible, do & ~d.feasible
         true_obs = envelope.Obstacles(a=p_true, b=p_true, radius=scenario.obstacle_radius,
                                       mask=scenario.obstacle_mask)
         true_clear = envelope.clearance(self.robot, q, true_obs)
@@ -180,7 +193,7 @@ class Loop(NamedTuple):
                       true_clearance=true_clear, triggered=triggered, replanned=replanned, fallback=fell_back,
                       feasible_found=d.feasible, chosen_x=d.x, chosen_F=d.F, evaluations=d.evaluations,
                       plan_coeffs=d.plan.coeffs, plan_durations=d.plan.durations, plan_t0=d.plan_t0,
-                      at_goal=at_goal)
+                      at_goal=at_goal, unsafe=unsafe, gated=gated)
         return new_state, frame
 
 
@@ -194,15 +207,16 @@ def _advance(state: LoopState, t):
 
 def _sense(loop: Loop, state: LoopState, inputs: FrameInputs):
     """2-3. This frame's measurements into the Kalman tracks
-    (:func:`jaxplan.prediction.track_step`: eqs. 3-8, NaN = predict only, a track starts at its
-    obstacle's first sighting) and the last valid measurement."""
+    (:func:`jaxplan.prediction.track_step`: eqs. 3-8; a non-finite ``z`` or a bad ``R`` =
+    predict only; the innovation gate; a track starts at its obstacle's first sighting), the
+    last valid measurement and ``gated (O,)``: this frame's measurement was gated."""
     cfg, dtype = loop.config, loop.robot.dtype
     model = kalman.ca_model(1.0 / cfg.frame_rate, jerk_std=cfg.jerk_std, meas_std=cfg.meas_std)
     model = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), model)
     tracks = jax.vmap(lambda s, z, R: kalman.track_step(model, s, z, R))(state.tracks, inputs.z, inputs.R)
     seen = jnp.all(jnp.isfinite(inputs.z), axis=-1)
     last_z = jnp.where(seen[:, None], inputs.z, state.last_z)
-    return tracks, last_z
+    return tracks, last_z, tracks.gated > state.tracks.gated
 
 
 def _forecast(loop: Loop, tracks: kalman.TrackState, last_z, scenario: Scenario, lead):
@@ -211,10 +225,12 @@ def _forecast(loop: Loop, tracks: kalman.TrackState, last_z, scenario: Scenario,
 
     A track that has not started is NaN; it is forecast from ``x = 0, P = I`` instead, and
     masked, so no NaN reaches the forecast, its sigma, the estimate (0) or a gradient of the
-    clearance (the fallback's).
+    clearance (the fallback's). An unmasked obstacle with a non-finite radius, or a started
+    track whose state, covariance or forecast is non-finite, is ``bad``: masked out of the
+    forecast as well (radius 0 there), and the frame becomes unsafe (:meth:`Loop.step`).
 
     Returns:
-        ``(forecast, estimate (O, 3))``.
+        ``(forecast, estimate (O, 3), bad (O,))``.
     """
     cfg, dtype = loop.config, loop.robot.dtype
     O, started = scenario.num_obstacles, tracks.started
@@ -226,29 +242,36 @@ def _forecast(loop: Loop, tracks: kalman.TrackState, last_z, scenario: Scenario,
             accel_decay=cfg.accel_decay))(x, P)
         sigma = jnp.minimum(kalman.position_sigma(covs), cfg.sigma_cap)
         estimate = x[:, :3]
+        broken = ~(jnp.all(jnp.isfinite(x), axis=-1) & jnp.all(jnp.isfinite(P), axis=(-2, -1)))
     else:  # "static": held at the last measurement, no motion, no growth of uncertainty
         means = jnp.broadcast_to(last_z[:, None, :], (O, cfg.horizon_points, 3))
         sigma = jnp.zeros((O, cfg.horizon_points), dtype)
         estimate = last_z
-    ok = started & scenario.obstacle_mask & jnp.all(jnp.isfinite(means), axis=(-2, -1))
+        broken = jnp.zeros((O,), bool)
+    radius = scenario.obstacle_radius.astype(dtype)
+    finite = jnp.all(jnp.isfinite(means), axis=(-2, -1)) & jnp.all(jnp.isfinite(sigma), axis=-1)
+    bad = scenario.obstacle_mask & (~jnp.isfinite(radius) | (started & (broken | ~finite)))
+    ok = started & scenario.obstacle_mask & finite & ~bad
     means = jnp.where(ok[:, None, None], means, 0.0)
     sigma = jnp.where(ok[:, None], sigma, 0.0)
     fc = planner.Forecast(times=lead, means=means, sigma=sigma,
-                          radius=scenario.obstacle_radius.astype(dtype), mask=ok)
-    return fc, estimate
+                          radius=jnp.where(jnp.isfinite(radius), radius, 0.0), mask=ok)
+    return fc, estimate, bad
 
 
-def _check_plan(loop: Loop, state: LoopState, t, q, fc: planner.Forecast, lead):
+def _check_plan(loop: Loop, state: LoopState, t, q, fc: planner.Forecast, lead, unsafe):
     """5. The remaining plan against the forecast (radii inflated by ``k_sigma`` sigma).
 
     Returns:
         ``(predicted clearance (m), at_goal, triggered)``: re-plan if the clearance is under
-        ``trigger_margin`` or the robot stands still away from the goal (after a fallback).
+        ``trigger_margin`` or the robot stands still away from the goal (after a fallback). On
+        an ``unsafe`` frame the clearance is -inf (unknown = in contact), so it triggers.
     """
     cfg = loop.config
     q_ahead = tr.sample(state.plan, t - state.plan_t0 + lead)[0]
     obs_ahead = fc.at(lead, cfg.replan.k_sigma)
     pred = jnp.min(jax.vmap(lambda qi, oi: envelope.clearance(loop.robot, qi, oi))(q_ahead, obs_ahead))
+    pred = jnp.where(unsafe, -jnp.inf, pred)
     remaining = state.plan.duration - (t - state.plan_t0)
     at_goal = (remaining <= 0) & (jnp.max(jnp.abs(q - state.scenario.q_goal)) < 1e-3)
     stopped_away = (remaining <= 0) & ~at_goal
@@ -256,15 +279,17 @@ def _check_plan(loop: Loop, state: LoopState, t, q, fc: planner.Forecast, lead):
     return pred, at_goal, triggered
 
 
-def _decide(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, do) -> _Decision:
+def _decide(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, do, unsafe) -> _Decision:
     """6. Re-plan where ``do`` (a ``lax.cond``: only the frames that need it pay), else keep."""
-    return jax.lax.cond(do, functools.partial(_replan, loop, state, key, t, problem),
+    return jax.lax.cond(do, functools.partial(_replan, loop, state, key, t, problem, unsafe),
                         functools.partial(_keep, loop, state, problem.num_vars), None)
 
 
-def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, _) -> _Decision:
+def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, unsafe, _) -> _Decision:
     """Optimise from the current state (seeds and the warm-start archive), choose the feasible
-    member nearest the ideal point (:func:`jaxplan.planner.choose`); nothing feasible: the fallback stop."""
+    member nearest the ideal point (:func:`jaxplan.planner.choose`); nothing feasible: the
+    fallback stop; an ``unsafe`` frame (its problem lacks the bad obstacle): a plain stop
+    (:func:`jaxplan.realtime.stop_plan`)."""
     cfg = loop.config
     mproblem = moo.Problem(fn=_fitness, lower=problem.lower, upper=problem.upper, num_objectives=3,
                            data=problem)
@@ -278,13 +303,18 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
         archive_size=cfg.archive_size, num_iterations=cfg.num_iterations, x0=x0, x0_valid=v0)
     X, F, valid = moo.archive(opt_state)
     i, feasible = planner.choose(F, opt_state.archive.violation, valid)
+    feasible = feasible & ~unsafe
     x = X[i]
     new_plan = planner.decode(problem, x)
     stop, _ = fallback_plan(problem, cfg.num_segments, cfg.replan.limit_scale)
+    # unsafe: where the unknown obstacle is is unknown, so a plain stop (no backing away)
+    halt = stop_plan(loop.robot, problem.q0, problem.qd0, problem.qdd0, cfg.num_segments, cfg.replan.limit_scale)
+    stop = jax.tree_util.tree_map(lambda a, b: jnp.where(unsafe, a, b), halt, stop)
     plan = jax.tree_util.tree_map(lambda a, b: jnp.where(feasible, a, b), new_plan, stop)
     # warm start: keep the previous archive if this one found nothing usable
-    archive_x = jnp.where(jnp.any(valid), X, state.archive_x)
-    archive_valid = jnp.where(jnp.any(valid), valid, state.archive_valid)
+    keep_new = jnp.any(valid) & ~unsafe
+    archive_x = jnp.where(keep_new, X, state.archive_x)
+    archive_valid = jnp.where(keep_new, valid, state.archive_valid)
     return _Decision(plan=plan, plan_t0=t, archive_x=archive_x, archive_valid=archive_valid,
                      feasible=feasible, x=x, F=F[i], evaluations=opt_trace.evaluations[-1].astype(jnp.int32),
                      fallback=~feasible)

@@ -19,7 +19,8 @@ class Frame(NamedTuple):
     """What one frame records (a :class:`Trace` stacks these over frames).
 
     ``O`` obstacles, ``G`` forecast lead times (``Config.horizon_points``), ``D`` decision
-    variables, ``K`` plan segments.
+    variables, ``K`` plan segments. ``true_clearance`` follows :func:`jaxplan.clearance`: -inf
+    with an unmasked NaN obstacle (position or radius), never NaN for a finite ``q``.
     """
 
     t: Array  # () s, the frame's time k / frame_rate
@@ -44,6 +45,11 @@ class Frame(NamedTuple):
     plan_durations: Array  # (K,)
     plan_t0: Array
     at_goal: Array
+    # () bool: an unmasked obstacle is unknown (non-finite radius, track state, covariance or
+    # forecast; in simulation a non-finite true position): the frame counts as in contact and
+    # the robot stops (the fallback stop; docs/design.md, "The real-time loop")
+    unsafe: Array
+    gated: Array  # (O,) bool: this frame's measurement was rejected by the KF's innovation gate
 
 
 @jax.tree_util.register_dataclass
