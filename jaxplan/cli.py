@@ -18,6 +18,7 @@ import sys
 COMMANDS: dict[str, str] = {
     "demo": "experiments.demo",
     "plan": "experiments.plan",
+    "sweep": "experiments.sweep",
     "check": "experiments.check",
     "bench-core": "experiments.bench_core",
     "bench-evaluate": "experiments.bench_evaluate",

@@ -162,6 +162,18 @@ CASES = [
 ]
 
 
+SWEEP = ["sweep", "--out", "TMP/sweep"]
+CASES += [
+    _in_tmp("cli/sweep-scenarios-0", [*SWEEP, "--scenarios", "0"], "--scenarios", ">= 1"),
+    _in_tmp("cli/sweep-chunk-0", [*SWEEP, "--chunk", "0"], "--chunk", ">= 1"),
+    _in_tmp("cli/sweep-frames-1", [*SWEEP, "--frames", "1"], "--frames", ">= 2"),
+    _in_tmp("cli/sweep-sim-rate-0", [*SWEEP, "--sim-rate", "0"], "--sim-rate", "> 0"),
+    _in_tmp("cli/sweep-workers-negative", [*SWEEP, "--workers", "-1"], "--workers", ">= 0"),
+    _in_tmp("cli/sweep-out-is-a-file", ["sweep", "--out", "TMP/f"], "--out", "existing file", files={"f": "x"}),
+    cli_rejects("cli/sweep-batch-mode-unknown", ["sweep", "--batch-mode", "pmap"], "--batch-mode", "invalid choice"),
+]
+
+
 def _defaults_pass():
     """The counterpart: every command's defaults pass its checks (from the repository root)."""
     from jaxplan import cli
@@ -174,7 +186,7 @@ def _defaults_pass():
     os.chdir(ROOT)
     try:
         for name in ("demo", "plan", "check", "bench-core", "bench-evaluate", "prediction", "bench-prediction",
-                     "bench-realtime", "table3", "fig8", "fig9"):
+                     "bench-realtime", "table3", "fig8", "fig9", "sweep"):
             module = cli.COMMANDS[name]
             args = cli.build_parser(name).parse_args([name, *extra.get(name, [])])
             if name == "prediction":

@@ -1,0 +1,227 @@
+"""The numbers and pictures of ``jaxplan sweep``: one row per scenario, the summary, the plots.
+
+A row (:func:`scenario_row`) is plain JSON: what the loop did (re-plans, fallback frames), what
+MuJoCo saw (contacts and their cause, minimum distance, limits), the arrival against the
+nominal duration, whether the obstacles left the workspace, and the outcome with a reason.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from jaxplan import metrics, provenance, scenarios
+
+#: m: an obstacle farther than this (surface) from the robot's shoulder is out of the workspace
+#: (the IRB 120 reaches 0.58 m from the shoulder; 0.12 m more for the tool and a margin)
+WORKSPACE_RADIUS = 0.70
+SHOULDER = (0.0, 0.0, 0.29)  # m, the base frame's joint-2 axis height
+
+
+def _leave_time(sc) -> float:
+    """Last time (s) an obstacle is inside the workspace (0 if never): after it, every obstacle
+    stays out (its surface more than :data:`WORKSPACE_RADIUS` from the shoulder)."""
+    p = np.asarray(sc.obstacle_p, float)  # (N, O, 3)
+    r, mask = np.asarray(sc.obstacle_radius, float), np.asarray(sc.obstacle_mask, bool)
+    inside = (np.linalg.norm(p - np.asarray(SHOULDER), axis=-1) - r < WORKSPACE_RADIUS) & mask
+    k = np.flatnonzero(inside.any(axis=-1))
+    return float(k[-1] * sc.truth_dt) if k.size else 0.0
+
+
+def _fallback_active(f) -> np.ndarray:
+    """(F,) bool: the active plan after the frame's decision is a fallback stop."""
+    out, active = np.zeros(np.shape(f.t)[0], bool), False
+    for k, (r, fb) in enumerate(zip(np.asarray(f.replanned), np.asarray(f.fallback))):
+        active = True if fb else (False if r else active)
+        out[k] = active
+    return out
+
+
+def _reason(rep: dict, fb_active: np.ndarray, f, frame_rate: float, arrived: bool, in_time: bool,
+            leaves: bool) -> str:
+    """Why a run is not a clean success ('' if it is)."""
+    if rep["contacts"] > 0:
+        k = min(int(rep["first_contact_t"] * frame_rate), fb_active.shape[0] - 1)
+        state = "stopped by the fallback" if fb_active[k] else "on an optimised plan"
+        first_seen = np.flatnonzero(np.all(np.isfinite(np.asarray(f.z)), axis=-1).any(axis=-1))
+        if first_seen.size and np.asarray(f.true_clearance)[first_seen[0]] < 0:
+            return "contact: obstacle already inside the envelope when first seen"
+        who = "robot-caused" if rep["cause"] == "robot" else "obstacle-caused"
+        return f"contact ({who}) while {state}"
+    if not arrived:
+        if not leaves:
+            return "no arrival: the obstacles stay in the workspace"
+        return "no arrival: stopped (fallback) at the end" if fb_active[-1] else "no arrival within the run"
+    return "" if in_time else "late arrival"
+
+
+def scenario_row(index: int, trace, sc, rep: dict, robot, cfg) -> dict:
+    """One scenario's outcome as plain JSON (``trace`` and ``sc`` unbatched, numpy leaves)."""
+    f = trace.frames
+    nominal = scenarios.nominal_duration(robot, sc.q_start, sc.q_goal)
+    arrival = metrics.arrival_time(f.plan_t0, f.plan_durations, f.at_goal)
+    run_s = (cfg.num_frames - 1) / cfg.frame_rate
+    t_leave = _leave_time(sc)
+    leaves = t_leave + nominal <= run_s
+    arrived = bool(np.isfinite(arrival))
+    deadline = max(2.0 * nominal, t_leave + nominal)
+    in_time = arrived and arrival <= deadline + 1e-9
+    fb_active = _fallback_active(f)
+    counts = metrics.loop_counts(f)
+    return {
+        "index": index, "obstacles": int(np.sum(sc.obstacle_mask)),
+        "nominal_s": nominal, "arrived": arrived, "arrival_s": float(arrival),
+        "arrival_ratio": float(arrival / nominal) if arrived else float("nan"),
+        "deadline_s": deadline, "arrived_in_time": bool(in_time),
+        "obstacles_leave": bool(leaves), "leave_s": t_leave,
+        "contacts": rep["contacts"], "cause": rep["cause"],
+        "robot_caused_contacts": rep["robot_caused_contacts"],
+        "obstacle_caused_contacts": rep["obstacle_caused_contacts"],
+        "max_approach_speed": rep["max_approach_speed"], "first_contact_t": rep["first_contact_t"],
+        "min_distance_m": rep["min_distance"], "within_limits": rep["within_limits"],
+        "replans": counts["replans"], "fallbacks": counts["fallbacks"],
+        "fallback_frames": int(fb_active.sum()), "triggered_frames": counts["triggered_frames"],
+        "stopped_at_end": bool(fb_active[-1]),
+        "reason": _reason(rep, fb_active, f, cfg.frame_rate, arrived, in_time, leaves),
+    }
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> list[float]:
+    """95 % Wilson score interval of a rate ``k / n`` (``[lo, hi]``; ``[0, 1]`` for n = 0)."""
+    if n == 0:
+        return [0.0, 1.0]
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [max(0.0, centre - half), min(1.0, centre + half)]
+
+
+def _rate(rows: list[dict], pred) -> dict:
+    n = len(rows)
+    k = sum(1 for r in rows if pred(r))
+    return {"count": k, "of": n, "rate": k / n if n else float("nan"), "ci95": wilson(k, n)}
+
+
+def _quantiles(values, qs=(0.0, 0.01, 0.05, 0.25, 0.5, 0.75, 1.0)) -> dict:
+    v = np.asarray([x for x in values if np.isfinite(x)], float)
+    return {f"q{int(round(q * 100)):02d}": (float(np.quantile(v, q)) if v.size else None) for q in qs}
+
+
+def summarise(rows: list[dict], cfg) -> dict:
+    """The sweep's outcome rates (exact counts, 95 % Wilson intervals) and distributions."""
+    leaving = [r for r in rows if r["obstacles_leave"]]
+    return {
+        "scenarios": len(rows), "frames_per_run": cfg.num_frames, "frame_rate_hz": cfg.frame_rate,
+        "contact_runs": _rate(rows, lambda r: r["contacts"] > 0),
+        "robot_caused_contact_runs": _rate(rows, lambda r: r["cause"] == "robot"),
+        "obstacle_caused_contact_runs": _rate(rows, lambda r: r["cause"] == "obstacle"),
+        "contact_runs_not_safe_stop": _rate(
+            rows, lambda r: r["contacts"] > 0 and "stopped by the fallback" not in r["reason"]),
+        "safe_stop_runs": _rate(rows, lambda r: r["fallback_frames"] > 0),
+        "stopped_at_end_runs": _rate(rows, lambda r: r["stopped_at_end"]),
+        "goal_reached": _rate(rows, lambda r: r["arrived"]),
+        "obstacles_leave": _rate(rows, lambda r: r["obstacles_leave"]),
+        "goal_reached_where_obstacles_leave": _rate(leaving, lambda r: r["arrived"]),
+        "in_time_where_obstacles_leave": _rate(leaving, lambda r: r["arrived_in_time"]),
+        "limit_violation_runs": _rate(rows, lambda r: not r["within_limits"]),
+        "min_distance_m": _quantiles(r["min_distance_m"] for r in rows),
+        "arrival_ratio": _quantiles(r["arrival_ratio"] for r in rows),
+        "per_scenario_mean": {k: float(np.mean([r[k] for r in rows])) for k in
+                              ("replans", "fallbacks", "fallback_frames", "triggered_frames")},
+        "reasons": {why: sum(1 for r in rows if r["reason"] == why) for why in sorted({r["reason"] for r in rows})},
+        "deadline_rule": "arrival <= max(2 x nominal, leave time + nominal), nominal = rest-to-rest at 0.5 x limits",
+    }
+
+
+def speed(chunks: list[dict]) -> dict:
+    """Loop throughput over the chunks computed (compile apart) and the MuJoCo check time."""
+    t = [c["timing"] for c in chunks]
+    run_s = sum(x["run_s"] for x in t)
+    frames = sum(x["scenario_frames"] for x in t)
+    return {"scenario_frames": frames, "loop_run_s": run_s,
+            "scenario_frames_per_s": frames / run_s if run_s > 0 else None,
+            "compile_s": sum(x["compile_s"] for x in t), "mujoco_check_s": sum(x["check_s"] for x in t),
+            "device": provenance.device_info()}
+
+
+COLUMNS = ("index", "obstacles", "nominal_s", "arrived", "arrival_s", "arrival_ratio", "deadline_s",
+           "arrived_in_time", "obstacles_leave", "leave_s", "contacts", "cause", "robot_caused_contacts",
+           "obstacle_caused_contacts", "max_approach_speed", "first_contact_t", "min_distance_m",
+           "within_limits", "replans", "fallbacks", "fallback_frames", "triggered_frames",
+           "stopped_at_end", "reason")
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k]) for k in COLUMNS})
+    provenance.write_text(path, buf.getvalue())
+
+
+def plots(out: Path, rows: list[dict]) -> None:
+    """clearance_cdf.png, arrival_ratio.png, outcomes.png (by obstacle count)."""
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    d = np.sort([r["min_distance_m"] for r in rows])
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.step(d * 1e3, np.arange(1, d.size + 1) / d.size, where="post")
+    ax.axvline(0.0, color="r", lw=0.8)
+    ax.set(xlabel="minimum robot-obstacle distance in MuJoCo (mm)", ylabel="fraction of runs",
+           title=f"{len(rows)} random scenarios")
+    provenance.savefig(fig, out / "clearance_cdf.png")
+    plt.close(fig)
+    ratio = [r["arrival_ratio"] for r in rows if r["arrived"]]
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.hist(ratio, bins=20)
+    ax.set(xlabel="arrival time / nominal duration", ylabel="runs",
+           title=f"arrived {len(ratio)}/{len(rows)}")
+    provenance.savefig(fig, out / "arrival_ratio.png")
+    plt.close(fig)
+    _outcome_bars(plt, out, rows)
+
+
+def outcome(r: dict) -> str:
+    if r["cause"] == "robot":
+        return "robot-caused contact"
+    if r["cause"] == "obstacle":
+        return "obstacle-caused contact"
+    return "arrived" if r["arrived"] else "safe, not arrived"
+
+
+OUTCOMES = ("arrived", "safe, not arrived", "obstacle-caused contact", "robot-caused contact")
+
+
+def _outcome_bars(plt, out: Path, rows: list[dict]) -> None:
+    groups = sorted({r["obstacles"] for r in rows})
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    bottom = np.zeros(len(groups))
+    for name in OUTCOMES:
+        frac = np.array([np.mean([outcome(r) == name for r in rows if r["obstacles"] == g]) for g in groups])
+        ax.bar([str(g) for g in groups], frac, bottom=bottom, label=name)
+        bottom += frac
+    ax.set(xlabel="obstacles in the scenario", ylabel="fraction of runs", title="outcomes")
+    ax.legend(fontsize=7)
+    provenance.savefig(fig, out / "outcomes.png")
+    plt.close(fig)
+
+
+def print_summary(s: dict) -> None:
+    def r(name):
+        x = s[name]
+        return f"{x['count']}/{x['of']} ({100 * x['rate']:.1f} %, 95 % CI {100 * x['ci95'][0]:.1f}-{100 * x['ci95'][1]:.1f})"
+
+    print(f"{s['scenarios']} random scenarios, {s['frames_per_run']} frames each:")
+    for name in ("contact_runs", "robot_caused_contact_runs", "obstacle_caused_contact_runs", "safe_stop_runs",
+                 "goal_reached", "goal_reached_where_obstacles_leave", "in_time_where_obstacles_leave",
+                 "limit_violation_runs"):
+        print(f"  {name.replace('_', ' ')}: {r(name)}")
+    print(f"  min distance quantiles (m): {s['min_distance_m']}")

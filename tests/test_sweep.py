@@ -1,0 +1,73 @@
+"""``jaxplan sweep``: random scenarios through the loop, MuJoCo-checked; resume and outputs.
+
+One tiny sweep (3 scenarios in chunks of 2: the last chunk is padded, so one compile), then a
+rerun after one chunk is deleted (a run killed before it wrote that chunk) and the other
+tampered with: the final files are byte-identical and nothing compiles again.
+"""
+
+import argparse
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from experiments import sweep
+
+ARGS = ["--scenarios", "3", "--seed", "5", "--frames", "24", "--particles", "4", "--archive", "4",
+        "--iterations", "2", "--chunk", "2", "--workers", "1", "--sim-rate", "100"]
+
+
+def _args(out):
+    p = argparse.ArgumentParser()
+    sweep.add_arguments(p)
+    return p.parse_args([*ARGS, "--out", str(out)])
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")
+    assert sweep.run(_args(out)) == 0
+    return out
+
+
+def test_outputs_and_their_consistency(swept):
+    summary = json.loads((swept / "summary.json").read_text())
+    rows = list(csv.DictReader((swept / "scenarios.csv").open()))
+    assert summary["scenarios"] == 3 and [int(r["index"]) for r in rows] == [0, 1, 2]
+    for name in ("clearance_cdf.png", "arrival_ratio.png", "outcomes.png", "speed.json", "provenance.json"):
+        assert (swept / name).stat().st_size > 0
+    for r in rows:
+        assert int(r["robot_caused_contacts"]) + int(r["obstacle_caused_contacts"]) == int(r["contacts"])
+        assert (r["cause"] == "none") == (int(r["contacts"]) == 0)
+        assert (r["reason"] != "") or r["arrived_in_time"] == "True"
+    k = summary["contact_runs"]["count"]
+    assert k == sum(int(r["contacts"]) > 0 for r in rows)
+    lo, hi = summary["contact_runs"]["ci95"]
+    assert 0.0 <= lo <= k / 3 <= hi <= 1.0
+    assert summary["robot_caused_contact_runs"]["count"] + summary["obstacle_caused_contact_runs"]["count"] == k
+    speed = json.loads((swept / "speed.json").read_text())
+    assert speed["scenario_frames"] == 2 * 2 * 24 and speed["scenario_frames_per_s"] > 0
+
+
+def test_resume_after_a_lost_and_a_tampered_chunk_is_byte_identical(swept):
+    before = {n: (swept / n).read_bytes() for n in ("summary.json", "scenarios.csv")}
+    first, second = sorted((swept / "chunks").glob("chunk_*.json"))
+    second.unlink()  # killed before this chunk was written (writes are atomic)
+    data = json.loads(first.read_text())
+    data["rows"][0]["contacts"] = 12345  # tampered: its checksum no longer holds
+    first.write_text(json.dumps(data))
+    assert sweep.run(_args(swept)) == 0
+    after = {n: (swept / n).read_bytes() for n in before}
+    assert after == before
+    assert any((swept / "chunks" / "rejected").iterdir())
+    assert json.loads((swept / "speed.json").read_text())["compile_s"] == 0.0  # nothing compiled again
+
+
+def test_wilson_interval_against_the_closed_form():
+    from experiments._sweep_report import wilson
+
+    lo, hi = wilson(0, 200)
+    assert lo == 0.0 and hi == pytest.approx(0.01884, abs=1e-4)  # the "rule of three"-like bound
+    lo, hi = wilson(50, 100)
+    assert np.isclose(lo, 0.4038, atol=1e-4) and np.isclose(hi, 0.5962, atol=1e-4)
