@@ -295,6 +295,13 @@ def _uf_family_keeps_float32():
     assert out.dtype == jnp.float32 and bool(jnp.all(jnp.isfinite(out)))
 
 
+GATE = [
+    rejects("library/config-kf-gate-zero", lambda: realtime.Config(kf_gate=0.0), "Config.kf_gate", "> 0"),
+    rejects("library/config-kf-gate-nan", lambda: realtime.Config(kf_gate=float("nan")), "Config.kf_gate", "> 0"),
+    rejects("library/config-kf-restart-after-zero", lambda: realtime.Config(kf_restart_after=0),
+            "Config.kf_restart_after", ">= 1"),
+]
+
 MOO = [flags("library/uf-family-float32-under-x64", _uf_family_keeps_float32)]
 
-CASES = MOO + CONFIG + REPLAN + PROBLEM + FORECAST + TRAJECTORY + DECODE + SCENARIOS + CAMERA + RUN
+CASES = MOO + GATE + CONFIG + REPLAN + PROBLEM + FORECAST + TRAJECTORY + DECODE + SCENARIOS + CAMERA + RUN

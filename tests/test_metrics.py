@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import types
 from typing import NamedTuple
 
 import numpy as np
@@ -71,6 +72,11 @@ def test_splice_jumps_are_the_offsets_built_in():
     assert c == {"min_true_clearance_m": 0.1, "min_predicted_clearance_m": 0.05, "replans": 1, "fallbacks": 1,
                  "triggered_frames": 2, "first_event_frame": 2, "first_event_t": pytest.approx(0.2)}
     np.testing.assert_array_equal(metrics.plan_switches(frames.replanned, frames.fallback), [2, 3])
+    flagged = types.SimpleNamespace(**{**frames._asdict(), "true_clearance": np.array([0.3, -np.inf, 0.1, 0.15])},
+                                    unsafe=np.array([False, True, True, False]),  # as a Frame records them
+                                    gated=np.array([[0], [1], [0], [1]], bool))
+    c = metrics.loop_counts(flagged)
+    assert c["unsafe_frames"] == 2 and c["gated_measurements"] == 2 and c["min_true_clearance_m"] == -np.inf
 
 
 def test_arrival_time():

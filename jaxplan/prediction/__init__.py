@@ -5,6 +5,8 @@ Public names (a contract: code outside the repository calls them):
     transition, process_noise          ``F(t)`` of eq. (3) and the white-jerk ``Q(t)``
     kf_predict, kf_update, kf_filter   Kalman filter steps and the scanned filter
     kf_init, kf_track                  start from measurements; track with a start flag
+    measurement_ok, innovation_nis     a usable measurement; its normalised innovation squared
+    GATE_CHI2, RESTART_AFTER           the innovation gate (NIS > 100 rejected) and its restart
     track_init, track_step, TrackState one frame of kf_track (for a real-time lax.scan)
     forecast, forecast_state           mean and covariance on an arbitrary time grid
     damped_forecast, damped_transition Singer-type damped extrapolation (0/0 = the paper's CA)
@@ -28,6 +30,8 @@ from jaxplan.prediction.forecasting import (
     transition,
 )
 from jaxplan.prediction.kalman import (
+    GATE_CHI2,
+    RESTART_AFTER,
     CAModel,
     TrackState,
     ca_model,
@@ -36,6 +40,8 @@ from jaxplan.prediction.kalman import (
     kf_predict,
     kf_track,
     kf_update,
+    innovation_nis,
+    measurement_ok,
     track_init,
     track_step,
 )
@@ -43,7 +49,7 @@ from jaxplan.prediction.motion import crossing
 
 __all__ = [
     "CAModel", "ca_model", "transition", "process_noise", "kf_predict", "kf_update", "kf_filter",
-    "kf_init", "kf_track", "TrackState", "track_init", "track_step", "forecast", "forecast_state",
+    "kf_init", "kf_track", "measurement_ok", "innovation_nis", "GATE_CHI2", "RESTART_AFTER", "TrackState", "track_init", "track_step", "forecast", "forecast_state",
     "damped_forecast", "damped_transition", "position_sigma", "crossing",
     "camera", "forecasting", "kalman", "motion",
 ]

@@ -10,6 +10,7 @@ import numpy as np
 import jax
 
 from jaxplan import moo, planner
+from jaxplan.prediction.kalman import GATE_CHI2, RESTART_AFTER
 from jaxplan._checks import bad_value, floating_or_int, in_range, positive_int
 from jaxplan._pytree import static_field
 from jaxplan.planner.problem import _host_value
@@ -23,7 +24,7 @@ OPTIMIZERS = moo.OPTIMIZERS
 
 #: the static sizes of :class:`Config` (ints >= 1)
 _SIZES = ("num_frames", "horizon_points", "num_particles", "archive_size", "num_iterations",
-          "num_segments", "num_samples")
+          "num_segments", "num_samples", "kf_restart_after")
 #: the static model numbers of :class:`Config` (finite, > 0) and their units
 _STATIC_POSITIVE = (("frame_rate", "Hz"), ("horizon", "s"), ("t_min", "s"), ("t_max", "s"),
                     ("meas_std", "m"))
@@ -69,6 +70,11 @@ class Config:
         t_max: duration bound (s) of :func:`template_problem`'s box; every frame's problem
             replaces it by ``max(2 T_ref, 1 s, 2 t_min)`` of the current state (``T_ref``: the
             rest-to-rest time to the goal), so the loop's problems do not depend on it.
+        kf_gate: the Kalman filter's innovation gate (traced): a measurement whose normalised
+            innovation squared exceeds it is rejected (:func:`jaxplan.prediction.track_step`;
+            default :data:`jaxplan.prediction.GATE_CHI2` = 100, a 10-sigma innovation; ``inf``
+            = no gate).
+        kf_restart_after: that many gated measurements in a row restart the track there (static).
         meas_std: the KF model's own measurement std (m), used only for a frame that brings no
             covariance; the loop's inputs always carry the camera's depth-dependent ``R``
             (:func:`jaxplan.prediction.camera.measurement_covs`), so the loop does not read it.
@@ -108,6 +114,8 @@ class Config:
     warm_start: bool = static_field(True)
     t_max: float = static_field(4.0)
     meas_std: float = static_field(0.01)
+    kf_gate: Any = GATE_CHI2
+    kf_restart_after: int = static_field(RESTART_AFTER)
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
@@ -139,6 +147,10 @@ class Config:
             if _host_value(v):
                 floating_or_int(f"Config.{name}", v)
                 in_range(f"Config.{name}", v, 0.0, lo_open=lo_open, unit=unit)
+        if _host_value(self.kf_gate):
+            floating_or_int("Config.kf_gate", self.kf_gate)
+            if not float(np.asarray(self.kf_gate)) > 0:  # inf allowed: no gate
+                raise bad_value("Config.kf_gate", self.kf_gate, "> 0 (normalised innovation squared; inf = no gate)")
         params = moo.optimizer(self.optimizer).Params
         if self.opt is not None and not isinstance(self.opt, params):
             raise bad_value("Config.opt", type(self.opt),

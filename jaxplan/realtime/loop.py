@@ -213,7 +213,9 @@ def _sense(loop: Loop, state: LoopState, inputs: FrameInputs):
     cfg, dtype = loop.config, loop.robot.dtype
     model = kalman.ca_model(1.0 / cfg.frame_rate, jerk_std=cfg.jerk_std, meas_std=cfg.meas_std)
     model = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), model)
-    tracks = jax.vmap(lambda s, z, R: kalman.track_step(model, s, z, R))(state.tracks, inputs.z, inputs.R)
+    tracks = jax.vmap(lambda s, z, R: kalman.track_step(
+        model, s, z, R, gate=jnp.asarray(cfg.kf_gate, dtype), restart_after=cfg.kf_restart_after))(
+        state.tracks, inputs.z, inputs.R)
     seen = jnp.all(jnp.isfinite(inputs.z), axis=-1)
     last_z = jnp.where(seen[:, None], inputs.z, state.last_z)
     return tracks, last_z, tracks.gated > state.tracks.gated
