@@ -41,6 +41,8 @@ from jaxplan.robot import irb120
 # the paper's Table 3 (IRB 120 pick task)
 PAPER = {"before": {"S1": 18.26, "S2": 985.48, "S3": 7.27}, "after": {"S1": 12.73, "S2": 687.29, "S3": 2.61}}
 OBJ = ("S1", "S2", "S3")
+#: the study's computing code outside jaxplan/ (a chunk made by other code is recomputed)
+SOURCES = tuple(str(Path(__file__).with_name(n)) for n in ("table3.py", "_loop_study.py"))
 
 
 def _nominal(scenario, cfg, robot, sim_rate) -> dict:
@@ -50,17 +52,43 @@ def _nominal(scenario, cfg, robot, sim_rate) -> dict:
             "mujoco_contacts": rep.contacts, "mujoco_min_distance_m": rep.min_distance}
 
 
+def baseline(problem, limit_scale) -> dict:
+    """The "before" plan of a problem, by a stated rule (a fair baseline: feasible where one is).
+
+    1. :func:`jaxplan.planner.reference_plan`: the first feasible lifted-via plan (smallest
+       safety factor on the limit-derived durations, then smallest lift);
+    2. else the first feasible of the loop's structured seed rows
+       (:func:`jaxplan.realtime.seed_candidates`, in their order: detours, wait-then-go,
+       back-off-wait-go), none of them optimised;
+    3. else none: the problem is named in the table and left out of the comparison.
+
+    Returns:
+        ``{"F": [S1, S2, S3], "feasible", "rule": "reference" | "seed row i" | "none", ...}``.
+    """
+    _, info = planner.reference_plan(problem)
+    if info["feasible"]:
+        return info | {"rule": "reference"}
+    rows = realtime.seed_candidates(problem, limit_scale)
+    F, V = planner.evaluate_batch(problem, rows)
+    ok = np.flatnonzero(np.asarray(V) <= 0.0)
+    if ok.size:
+        i = int(ok[0])
+        return {"F": np.asarray(F[i]).tolist(), "feasible": True, "rule": f"seed row {i}", "lift": None,
+                "safety": None, "violation": float(np.asarray(V)[i])}
+    return info | {"rule": "none"}
+
+
 def _before_after(trace, sc, cfg, robot, k: int) -> dict:
-    """The reference plan and the executed choice, scored on the problem of frame ``k``."""
+    """The baseline (:func:`baseline`) and the executed choice, scored on the problem of frame ``k``."""
     f = trace.frames
     problem = realtime.problem_at(trace, sc, cfg, k, robot=robot)
-    _, info = planner.reference_plan(problem)
+    info = baseline(problem, cfg.replan.limit_scale)
     F_after, V_after = planner.evaluate(problem, jnp.asarray(f.chosen_x[k]))
     F_rec = np.asarray(f.chosen_F[k], float)
     return {
         "frame": k, "t": float(np.asarray(f.t)[k]), "fallback": bool(np.asarray(f.fallback)[k]),
         "before": dict(zip(OBJ, map(float, info["F"]))), "before_feasible": info["feasible"],
-        "before_lift": info["lift"], "before_safety": info["safety"],
+        "before_rule": info["rule"], "before_lift": info["lift"], "before_safety": info["safety"],
         "after": dict(zip(OBJ, map(float, np.asarray(F_after)))), "after_violation": float(V_after),
         "rebuild_error": float(np.max(np.abs(np.asarray(F_after) - F_rec))) if np.all(np.isfinite(F_rec)) else None,
     }
@@ -82,6 +110,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_loop_arguments(p)
     p.add_argument("--out", default="results/table3", help="folder of the per-seed chunks and summary.json")
     p.add_argument("--md", default="results/table3.md", help="markdown summary to write ('' = none)")
+    p.add_argument("--json", default="results/table3.json",
+                   help="per-seed values and the improvements as JSON ('' = none)")
     p.add_argument("--report-only", action="store_true", help="only summarise the chunks already there")
 
 
@@ -100,20 +130,25 @@ def _mission_summary(m: list[dict]) -> dict:
     s["arrived_runs"] = sum(bool(x["arrived"]) for x in m)
     s["max_splice_jump"] = {k: max(x["splice_jump"][k] for x in m) for k in ("q", "qd", "qdd")}
     s["max_abs_qddd"] = float(max(max(x["max_abs_qddd"]) for x in m))
+    s["max_abs_qddd_per_joint"] = np.max([x["max_abs_qddd"] for x in m], axis=0).tolist()
     return s
 
 
 def summarise(chunks: list[dict]) -> dict:
     """Mean ± std over seeds of Table 3's rows, the mission and the nominal plan."""
     rows = [c["table3"] for c in chunks if c.get("table3")]
-    ok = [r for r in rows if not r["fallback"]]
+    ok = [r for r in rows if not r["fallback"] and r["before_feasible"]]  # the fair-baseline rule
     s: dict = {"num_seeds": len(chunks), "num_with_replan": len(rows), "num_used": len(ok),
-               "num_before_feasible": sum(r["before_feasible"] for r in ok)}
+               "num_before_feasible": sum(r["before_feasible"] for r in rows),
+               "left_out_no_feasible_baseline": [c["seed"] for c in chunks
+                                                 if c.get("table3") and not c["table3"]["before_feasible"]],
+               "baseline_rules": {rule: sum(r.get("before_rule") == rule for r in ok)
+                                  for rule in sorted({str(r.get("before_rule")) for r in ok})}}
     for part in ("before", "after"):
         s[part] = {o: mean_std([r[part][o] for r in ok]) for o in OBJ}
     s |= _improvement(ok)
     s["improvement_of_means_pct"] = {o: 100 * (s["before"][o][0] - s["after"][o][0]) / s["before"][o][0]
-                                     for o in OBJ}
+                                     if ok else float("nan") for o in OBJ}
     s["paper_improvement_pct"] = {o: 100 * (PAPER["before"][o] - PAPER["after"][o]) / PAPER["before"][o]
                                   for o in OBJ}
     s["rebuild_error_max"] = max((r["rebuild_error"] or 0.0) for r in rows) if rows else None
@@ -152,7 +187,10 @@ def _markdown_problem(s: dict, cmd: str, cfg: dict, label: str) -> list[str]:
         f"| median improvement per seed (%) | {med['S1']:.1f} | {med['S2']:.1f} | {med['S3']:.1f} | | | |",
         f"| improvement of the means (%) | {of_means['S1']:.1f} | {of_means['S2']:.1f} | {of_means['S3']:.1f} | | | |",
         "",
-        f"The reference plan was feasible in {s['num_before_feasible']} of {s['num_used']} problems. "
+        f"Baseline rule (`experiments/table3.py: baseline`): the first feasible lifted-via reference plan, "
+        f"else the first feasible structured seed row of the loop, else none (left out). Used: "
+        f"{', '.join(f'{k} {v}' for k, v in s['baseline_rules'].items()) or 'none'}; left out for having no "
+        f"feasible baseline: {', '.join(f'seed {x}' for x in s['left_out_no_feasible_baseline']) or 'none'}. "
         f"Rebuild check: the problem rebuilt from the trace scores the executed decision vector within "
         f"{s['rebuild_error_max']:.2e} of the objectives the loop recorded.", "",
     ]
@@ -174,7 +212,8 @@ def _markdown_mission(s: dict, label: str) -> list[str]:
         "",
         f"Closed loop: arrived at the goal in {mi['arrived_runs']} / {n} runs; every 1 kHz sample within "
         f"Table 1/2 limits in {mi['within_limits_runs']} / {n} runs (max |qddd| over all runs and joints "
-        f"{mi['max_abs_qddd']:.3f} rad/s³); re-plans per run {fmt(*mi['replans'][:2])}, fallback stops "
+        f"{mi['max_abs_qddd']:.3f} rad/s³; per joint "
+        f"{' / '.join(f'{v:.2f}' for v in mi['max_abs_qddd_per_joint'])} rad/s³ against the paper's 5.784); re-plans per run {fmt(*mi['replans'][:2])}, fallback stops "
         f"{fmt(*mi['fallbacks'][:2])}; largest jump at a splice: q {jump['q']:.1e} rad, "
         f"qd {jump['qd']:.1e} rad/s, qdd {jump['qdd']:.1e} rad/s²; "
         f"min true clearance (frame rate, envelope) {fmt_mm(mi['min_true_clearance_m'])} mm.",
@@ -222,9 +261,11 @@ the paper:
 * **Shorter moves.** The re-plan starts mid-motion, with part of the move already done, and our
   limit-derived durations at 0.9 x the Table 2 rates give seconds, not the paper's ~12-18 s.
 * **The "before" plan.** The paper does not say what its non-optimised trajectory is; ours is
-  `jaxplan.planner.reference_plan` (first feasible lifted-via plan with a safety factor on the
-  limit-derived durations), which is a stronger baseline in time than an arbitrary slow plan and
-  weaker in jerk than a carefully smoothed one. The improvement percentages therefore measure
+  the `baseline` rule of `experiments/table3.py`: `jaxplan.planner.reference_plan` (first
+  feasible lifted-via plan with a safety factor on the limit-derived durations), else the first
+  feasible of the loop's structured seed rows; a problem with neither is left out and named. It
+  is a stronger baseline in time than an arbitrary slow plan and weaker in jerk than a carefully
+  smoothed one, and always feasible where it is compared. The improvement percentages therefore measure
   R2SMMOPSO against that rule, with small optimiser sizes (see above).
 * **The chosen plan.** After optimisation we execute the archive member nearest the ideal point
   (normalised Tchebycheff, equal weights), which trades the three objectives; the paper does not
@@ -264,16 +305,38 @@ def _chunks_of(args, cfg, cfg_d, out: Path, seeds: list[int]) -> list[dict]:
     for i, s in enumerate(seeds):
         path = out / f"seed_{s:03d}.json"
         if args.report_only:
-            chunk = _chunks.load(path, cfg_d, s, tag="table3")
+            chunk = _chunks.load(path, cfg_d, s, tag="table3", sources=SOURCES)
         else:
             chunk = _chunks.load_or_compute(path, cfg_d, s, lambda: _computed(s, cfg, args, f"{i + 1}/{len(seeds)}"),
-                                            tag="table3", on_reuse=progress.skip)
+                                            tag="table3", on_reuse=progress.skip, sources=SOURCES)
         if chunk is not None:
             chunks.append(chunk)
         progress(i + 1)
     if not chunks:
         raise ValueError(f"no chunks in {out} for seeds {seeds[0]}..{seeds[-1]} with this config")
     return chunks
+
+
+def table_json(chunks: list[dict], s: dict, cmd: str, cfg_d: dict, seed0: int) -> dict:
+    """``results/table3.json``: every seed's before/after and the improvements (machine-readable)."""
+    per_seed = []
+    for c in chunks:
+        t3, m = c.get("table3"), c["mission"]
+        row = {"seed": c["seed"], "arrived": m["arrived"], "S1_arrival_s": m["S1_arrival_s"],
+               "mujoco_contacts": m["mujoco_contacts"], "max_abs_qddd": m["max_abs_qddd"],
+               "replans": m["replans"], "fallbacks": m["fallbacks"]}
+        if t3:
+            row |= {k: t3[k] for k in ("frame", "t", "before", "after", "before_feasible", "before_rule")}
+            row["used"] = bool(t3["before_feasible"] and not t3["fallback"])
+        per_seed.append(row)
+    return {"command": cmd, "per_seed": per_seed,
+            "improvement_of_means_pct": s["improvement_of_means_pct"],
+            "improvement_median_pct": s["improvement_median_pct"],
+            "improvement_pct_mean_std_n": s["improvement_pct"],
+            "before": s["before"], "after": s["after"], "num_used": s["num_used"],
+            "left_out_no_feasible_baseline": s["left_out_no_feasible_baseline"],
+            "max_abs_qddd_per_joint": s["mission"]["max_abs_qddd_per_joint"], "paper_max_abs_qddd": 5.784,
+            "paper": PAPER, "provenance": provenance.metadata(cfg_d, seed0)}
 
 
 def _print(summary: dict) -> None:
@@ -293,14 +356,16 @@ def check_arguments(args) -> None:
     Raises:
         ValueError: naming the option, its value and what is allowed: the loop's options
             (:func:`experiments._loop_study.check_loop_arguments`); --out a writable folder (not
-            an existing file) where summary.json is not a folder; --md ('' = none) a file path
-            in a writable folder.
+            an existing file) where summary.json is not a folder; --md and --json ('' = none)
+            file paths in writable folders.
     """
     check_loop_arguments(args)
     out = _args.out_dir("--out", args.out)
     _args.out_file("--out", out / "summary.json")
     if args.md:
         _args.out_file("--md", args.md)
+    if args.json:
+        _args.out_file("--json", args.json)
 
 
 def run(args) -> int:
@@ -314,6 +379,8 @@ def run(args) -> int:
     cmd = command_line("table3", args)
     provenance.write_json(out / "summary.json", {"summary": summary, "paper": PAPER, "command": cmd,
                                                  "provenance": provenance.metadata(cfg_d, args.seed0)})
+    if args.json:
+        provenance.write_json(args.json, table_json(chunks, summary, cmd, cfg_d, args.seed0))
     if args.md:
         provenance.write_text(args.md, markdown(summary, cmd, cfg_d) + WHY + "\n" + per_seed_markdown(chunks))
     _print(summary)
