@@ -75,6 +75,10 @@ class Config:
             default :data:`jaxplan.prediction.GATE_CHI2` = 100, a 10-sigma innovation; ``inf``
             = no gate).
         kf_restart_after: that many gated measurements in a row restart the track there (static).
+        evasion_steps: how far (rad) the fallback may move its rest point away from the forecast
+            obstacles (:func:`jaxplan.realtime.fallback_plan`'s candidates; static). Larger steps
+            let the robot move away faster; on 8 dev scenarios (sweep seed 1001) adding 0.6 and
+            1.0 changed no contact, so the default stays the paper task's.
         meas_std: the KF model's own measurement std (m), used only for a frame that brings no
             covariance; the loop's inputs always carry the camera's depth-dependent ``R``
             (:func:`jaxplan.prediction.camera.measurement_covs`), so the loop does not read it.
@@ -116,6 +120,7 @@ class Config:
     meas_std: float = static_field(0.01)
     kf_gate: Any = GATE_CHI2
     kf_restart_after: int = static_field(RESTART_AFTER)
+    evasion_steps: tuple = static_field((0.0, 0.1, 0.2, 0.35))
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
@@ -129,6 +134,10 @@ class Config:
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
                 raise bad_value(f"Config.{name}", v, f"a real number > 0 ({unit}; static)")
             in_range(f"Config.{name}", v, 0.0, lo_open=True, unit=unit)
+        steps = self.evasion_steps
+        if (not isinstance(steps, tuple) or not steps or steps[0] != 0.0
+                or not all(isinstance(v, (int, float)) and np.isfinite(v) and v >= 0 for v in steps)):
+            raise bad_value("Config.evasion_steps", steps, "a tuple of finite numbers >= 0 (rad) starting with 0.0")
         if not self.t_max > self.t_min:
             raise bad_value("Config.t_max", self.t_max, f"> Config.t_min = {self.t_min} (s)")
         if not isinstance(self.warm_start, (bool, np.bool_)):

@@ -308,7 +308,7 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
     feasible = feasible & ~unsafe
     x = X[i]
     new_plan = planner.decode(problem, x)
-    stop, _ = fallback_plan(problem, cfg.num_segments, cfg.replan.limit_scale)
+    stop, _ = fallback_plan(problem, cfg.num_segments, cfg.replan.limit_scale, steps=cfg.evasion_steps)
     # unsafe: where the unknown obstacle is is unknown, so a plain stop (no backing away)
     halt = stop_plan(loop.robot, problem.q0, problem.qd0, problem.qdd0, cfg.num_segments, cfg.replan.limit_scale)
     stop = jax.tree_util.tree_map(lambda a, b: jnp.where(unsafe, a, b), halt, stop)
