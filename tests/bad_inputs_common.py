@@ -8,6 +8,7 @@ traced code that must return a flag (the callable asserts it itself).
 
 from __future__ import annotations
 
+import contextlib
 import re
 from typing import Callable, NamedTuple
 
@@ -67,3 +68,16 @@ def cli_rejects(name: str, argv: list[str], argument: str, match: str | None = N
             assert re.search(match, err), f"stderr does not match {match!r}: {err}"
 
     return Case(name, check)
+
+
+@contextlib.contextmanager
+def float32_jax():
+    """JAX's default float32 inside (the tests switch float64 on), restored after."""
+    import jax
+
+    old = bool(jax.config.jax_enable_x64)
+    jax.config.update("jax_enable_x64", False)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_x64", old)

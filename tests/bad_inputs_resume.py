@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bad_inputs_common import cli, cli_rejects, flags, rejects
+from bad_inputs_common import cli, cli_rejects, flags, float32_jax, rejects
 
 from experiments import _chunks
 from jaxplan import provenance
@@ -155,17 +155,6 @@ def _umask(mask: int, mode: int):
     return check
 
 
-@contextlib.contextmanager
-def _float32_jax():
-    """JAX's default float32 inside (the tests switch float64 on), restored after."""
-    import jax
-
-    old = bool(jax.config.jax_enable_x64)
-    jax.config.update("jax_enable_x64", False)
-    try:
-        yield
-    finally:
-        jax.config.update("jax_enable_x64", old)
 
 
 def _e2e_abc_study():
@@ -173,7 +162,7 @@ def _e2e_abc_study():
     names both, moves them aside, recomputes them, and 9.99 reaches no report."""
 
     def check():
-        with tempfile.TemporaryDirectory() as tmp, _float32_jax():
+        with tempfile.TemporaryDirectory() as tmp, float32_jax():
             argv = ["abc-study", "--out", tmp, *_TINY_ABC, "--chunk", "2"]
             code, _ = cli(argv)
             assert code == 0

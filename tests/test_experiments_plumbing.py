@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 
+from bad_inputs_common import float32_jax
 from experiments import _chunks
 from experiments._log import Progress
 from jaxplan import provenance
@@ -86,17 +86,6 @@ def test_result_files_honour_the_umask(tmp_path):
     assert not [f for f in tmp_path.iterdir() if f.name.endswith(".tmp")]
 
 
-@contextlib.contextmanager
-def float32_jax():
-    """JAX's default float32 inside (the tests switch float64 on), restored after."""
-    import jax
-
-    old = bool(jax.config.jax_enable_x64)
-    jax.config.update("jax_enable_x64", False)
-    try:
-        yield
-    finally:
-        jax.config.update("jax_enable_x64", old)
 
 
 def _per_config_runs(folder):
