@@ -112,16 +112,18 @@ def initial_positions(key, problem: Problem, num_particles: int, x0=None, x0_val
 
 
 def evaluated_candidates(problem: Problem, X, extra) -> tuple[Archive, jax.Array]:
-    """Evaluate ``X`` (and warm-start extras) -> candidate set and number of evaluations."""
-    F, V = evaluate(problem, X)
-    cand = Archive(X, F, V, jnp.ones(X.shape[:1], bool))
+    """Evaluate ``X`` (and warm-start extras) -> candidate set and number of evaluations.
+
+    One call of the objective for both (an expensive objective is traced once here)."""
+    valid = jnp.ones(X.shape[:1], bool)
     n_eval = jnp.asarray(X.shape[0], jnp.int32)
     if extra is not None:
         xe, ve = extra
-        Fe, Ve = evaluate(problem, xe)
-        cand = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), cand, Archive(xe, Fe, Ve, ve))
+        X = jnp.concatenate([X, xe])
+        valid = jnp.concatenate([valid, ve])
         n_eval = n_eval + jnp.sum(ve).astype(jnp.int32)
-    return cand, n_eval
+    F, V = evaluate(problem, X)
+    return Archive(X, F, V, valid), n_eval
 
 
 def pad(cand: Archive, size: int) -> Archive:

@@ -138,58 +138,102 @@ def random_member(key, valid, shape):
     return jax.random.categorical(key, jnp.where(valid, 0.0, -jnp.inf), shape=shape)
 
 
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class _Phase:
+    """What :func:`step`'s two phases (swarm move, archive search) carry between them."""
+
+    archive: Archive
+    ideal: jax.Array
+    x: jax.Array  # (P, n) the moved swarm
+    velocity: jax.Array  # (P, n)
+    f: jax.Array  # (P, m) the swarm's objectives
+    violation: jax.Array  # (P,)
+    child: jax.Array  # (A, n) the archive's children
+
+
+def _rows(X, B):
+    """``X`` padded to ``B`` rows (copies of row 0; their evaluations are dropped)."""
+    return X if X.shape[0] == B else jnp.concatenate([X, jnp.broadcast_to(X[:1], (B - X.shape[0],) + X.shape[1:])])
+
+
 def step(key, state: State, problem: Problem, select: Select, spec: CoreSpec):
-    """One MMOPSO iteration with the settings ``spec`` -> ``(state, trace_row)``."""
+    """One MMOPSO iteration with the settings ``spec`` -> ``(state, trace_row)``.
+
+    The swarm's move and the archive search each need one batch of evaluations, the second
+    after the first has updated the archive. Both run through one call site of the objective (a
+    two-step ``lax.scan`` whose phases pick their rows with ``lax.switch``, rows padded to
+    ``max(P, A)``), so an expensive objective (MJX dynamics) is traced and compiled once per
+    step, not twice; the numbers are those of the two calls in sequence.
+    """
     P, n = state.x.shape
+    size = state.archive.valid.shape[0]
+    B = max(P, size)
     dt = state.x.dtype
     lo, hi = jnp.asarray(problem.lower, dt), jnp.asarray(problem.upper, dt)
     keys = jax.random.split(key, 11)
-    A = state.archive
-    z = _common.ideal_used(state.ideal, A)
+    z0 = _common.ideal_used(state.ideal, state.archive)
 
-    # 1. leaders
-    pidx = pbi_pbest(A, spec.weights, z, spec.pbi_theta)[jnp.arange(P) % spec.weights.shape[0]]
-    gidx = random_member(keys[0], A.valid, (P,))
-    PB, GB = A.x[pidx], A.x[gidx]
+    def move(c: _Phase):
+        """1-2. leaders, velocity and position -> the swarm's rows."""
+        A = c.archive
+        pidx = pbi_pbest(A, spec.weights, z0, spec.pbi_theta)[jnp.arange(P) % spec.weights.shape[0]]
+        gidx = random_member(keys[0], A.valid, (P,))
+        PB, GB = A.x[pidx], A.x[gidx]
+        r1 = jax.random.uniform(keys[1], (P, 1), dt)
+        r2 = jax.random.uniform(keys[2], (P, 1), dt)
+        C1 = jax.random.uniform(keys[3], (P, 1), dt, spec.c_low, spec.c_high)
+        C2 = jax.random.uniform(keys[4], (P, 1), dt, spec.c_low, spec.c_high)
+        use_pbest = jax.random.uniform(keys[5], (P, 1), dt) < spec.p_pbest
+        inertia = jnp.asarray(spec.inertia, dt)
+        vel = inertia * state.velocity + jnp.where(use_pbest, C1 * r1 * (PB - state.x),
+                                                   C2 * r2 * (GB - state.x))
+        x_new = state.x + vel
+        if spec.mutation_rate is not None:
+            mutate = jax.random.uniform(keys[6], (P, 1), dt) < spec.mutation_rate
+            x_new = jnp.where(mutate, gaussian_mutation(keys[7], PB, GB, spec.mutation_form), x_new)
+            vel = jnp.where(mutate, -state.velocity, vel)
+        x_new = jnp.clip(x_new, lo, hi)
+        return dataclasses.replace(c, x=x_new, velocity=vel), _rows(x_new, B)
 
-    # 2. velocity and position
-    r1 = jax.random.uniform(keys[1], (P, 1), dt)
-    r2 = jax.random.uniform(keys[2], (P, 1), dt)
-    C1 = jax.random.uniform(keys[3], (P, 1), dt, spec.c_low, spec.c_high)
-    C2 = jax.random.uniform(keys[4], (P, 1), dt, spec.c_low, spec.c_high)
-    use_pbest = jax.random.uniform(keys[5], (P, 1), dt) < spec.p_pbest
-    inertia = jnp.asarray(spec.inertia, dt)
-    vel = inertia * state.velocity + jnp.where(use_pbest, C1 * r1 * (PB - state.x),
-                                               C2 * r2 * (GB - state.x))
-    x_new = state.x + vel
-    if spec.mutation_rate is not None:
-        mutate = jax.random.uniform(keys[6], (P, 1), dt) < spec.mutation_rate
-        x_new = jnp.where(mutate, gaussian_mutation(keys[7], PB, GB, spec.mutation_form), x_new)
-        vel = jnp.where(mutate, -state.velocity, vel)
-    x_new = jnp.clip(x_new, lo, hi)
-    F, V = evaluate(problem, x_new)
-    ones = jnp.ones((P,), bool)
-    ideal = _common.update_ideal(state.ideal, F, V, ones)
+    def moved(c: _Phase, F, V):
+        """3. archive update with the swarm."""
+        ones = jnp.ones((P,), bool)
+        F, V = F[:P], V[:P]
+        ideal = _common.update_ideal(c.ideal, F, V, ones)
+        A = select(keys[8], concat(c.archive, Archive(c.x, F, V, ones)), _common.ideal_used(ideal, c.archive))
+        return dataclasses.replace(c, archive=A, ideal=ideal, f=F, violation=V)
 
-    # 3. archive update with the swarm
-    A = select(keys[8], concat(A, Archive(x_new, F, V, ones)), _common.ideal_used(ideal, A))
+    def search(c: _Phase):
+        """4. evolutionary search on the archive -> one child per archive slot."""
+        A = c.archive
+        n_valid = jnp.sum(A.valid)
+        half = jnp.maximum((n_valid + 1) // 2, 1)
+        k_mate, k_fill = jax.random.split(keys[9])
+        u = jax.random.uniform(k_mate, (size,), dt)
+        mate = jnp.minimum(jnp.floor(u * half).astype(jnp.int32), half - 1)
+        first = jnp.where(A.valid, jnp.arange(size), random_member(k_fill, A.valid, (size,)))
+        child = ga_half(keys[10], A.x[first], A.x[mate], lo, hi, spec.eta_c, spec.p_c, spec.eta_m, spec.p_m)
+        return dataclasses.replace(c, child=child), _rows(child, B)
 
-    # 4. evolutionary search on the archive
-    size = A.valid.shape[0]
-    n_valid = jnp.sum(A.valid)
-    half = jnp.maximum((n_valid + 1) // 2, 1)
-    k_mate, k_fill = jax.random.split(keys[9])
-    u = jax.random.uniform(k_mate, (size,), dt)
-    mate = jnp.minimum(jnp.floor(u * half).astype(jnp.int32), half - 1)
-    first = jnp.where(A.valid, jnp.arange(size), random_member(k_fill, A.valid, (size,)))
-    child = ga_half(keys[10], A.x[first], A.x[mate], lo, hi, spec.eta_c, spec.p_c, spec.eta_m, spec.p_m)
-    Fc, Vc = evaluate(problem, child)
-    all_ = jnp.ones((size,), bool)
-    ideal = _common.update_ideal(ideal, Fc, Vc, all_)
-    k_sel2 = jax.random.fold_in(keys[8], 1)
-    A = select(k_sel2, concat(A, Archive(child, Fc, Vc, all_)), _common.ideal_used(ideal, A))
+    def searched(c: _Phase, F, V):
+        all_ = jnp.ones((size,), bool)
+        Fc, Vc = F[:size], V[:size]
+        ideal = _common.update_ideal(c.ideal, Fc, Vc, all_)
+        k_sel2 = jax.random.fold_in(keys[8], 1)
+        A = select(k_sel2, concat(c.archive, Archive(c.child, Fc, Vc, all_)), _common.ideal_used(ideal, c.archive))
+        return dataclasses.replace(c, archive=A, ideal=ideal)
 
-    new = State(x=x_new, velocity=vel, f=F, violation=V, archive=A, ideal=ideal,
+    def phase(c: _Phase, which):
+        c, X = jax.lax.switch(which, (move, search), c)
+        F, V = evaluate(problem, X)  # the one call site of the objective
+        return jax.lax.switch(which, (moved, searched), c, F, V), None
+
+    m = problem.num_objectives
+    start = _Phase(archive=state.archive, ideal=state.ideal, x=state.x, velocity=state.velocity,
+                   f=jnp.zeros((P, m), dt), violation=jnp.zeros((P,), dt), child=jnp.zeros((size, n), dt))
+    c, _ = jax.lax.scan(phase, start, jnp.arange(2))
+    new = State(x=c.x, velocity=c.velocity, f=c.f, violation=c.violation, archive=c.archive, ideal=c.ideal,
                 iteration=state.iteration + 1, num_iterations=state.num_iterations,
                 evaluations=state.evaluations + P + size)
-    return new, _common.trace_row(new, spec.weights, inertia)
+    return new, _common.trace_row(new, spec.weights, jnp.asarray(spec.inertia, dt))
