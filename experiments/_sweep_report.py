@@ -214,6 +214,37 @@ def _outcome_bars(plt, out: Path, rows: list[dict]) -> None:
     plt.close(fig)
 
 
+_ROWS = (("contact_runs", "runs with a MuJoCo robot-obstacle contact"),
+         ("robot_caused_contact_runs", "... robot-caused (the robot closing on the obstacle)"),
+         ("obstacle_caused_contact_runs", "... obstacle-caused (robot at rest or moving away)"),
+         ("contact_runs_not_safe_stop", "contact runs not in a fallback stop at the first contact"),
+         ("safe_stop_runs", "runs that used a fallback stop"),
+         ("stopped_at_end_runs", "runs stopped (fallback) at the end"),
+         ("goal_reached", "goal reached within the run"),
+         ("obstacles_leave", "scenarios whose obstacles leave the workspace in time"),
+         ("goal_reached_where_obstacles_leave", "goal reached, where the obstacles leave"),
+         ("in_time_where_obstacles_leave", "... within the deadline, where the obstacles leave"),
+         ("limit_violation_runs", "runs outside Table 1/2 limits somewhere (dense check)"))
+
+
+def markdown(s: dict, command: str) -> str:
+    """``summary.md``: the rates as a table (exact counts and 95 % Wilson intervals), the reasons."""
+    L = [f"# Random scenarios: {s['scenarios']} runs of `jaxplan sweep`", "", f"Command: `{command}`", "",
+         f"{s['frames_per_run']} frames at {s['frame_rate_hz']:.0f} Hz per run; deadline: {s['deadline_rule']}.", "",
+         "| outcome | count | rate | 95 % interval |", "|---|---|---|---|"]
+    for key, label in _ROWS:
+        x = s[key]
+        rate = "n/a" if x["of"] == 0 else f"{100 * x['rate']:.1f} %"
+        L.append(f"| {label} | {x['count']} / {x['of']} | {rate} | {100 * x['ci95'][0]:.1f}-{100 * x['ci95'][1]:.1f} % |")
+    q = s["min_distance_m"]
+    L += ["", "MuJoCo minimum distance over each run (m), quantiles over runs: "
+          + ", ".join(f"{k} {v:.3f}" for k, v in q.items() if v is not None), "",
+          "Per scenario (means): " + ", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in s["per_scenario_mean"].items()),
+          "", "| reason (scenarios.csv) | runs |", "|---|---|"]
+    L += [f"| {why or 'clean success'} | {n} |" for why, n in s["reasons"].items()]
+    return "\n".join(L) + "\n"
+
+
 def print_summary(s: dict) -> None:
     def r(name):
         x = s[name]

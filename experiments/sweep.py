@@ -16,6 +16,7 @@ Each chunk is written atomically to DIR/chunks/chunk_NNNNN.json and reused on a 
 config, seed and jaxplan sources match (kill it and run the same command again: nothing is lost
 or computed twice; results do not depend on --chunk). Then DIR gets:
 
+  summary.md       the same as a table, with the reasons of failed runs
   summary.json     rates with 95 % Wilson intervals (contacts by cause, safe stops, goal reached),
                    min-distance and arrival-ratio quantiles, re-plans and fallbacks per scenario,
                    limit violations (deterministic: byte-identical for the same command and code)
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import dataclasses
 import multiprocessing
 import os
 import sys
@@ -78,6 +80,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=0, help="MuJoCo check processes (0 = one per CPU core)")
     p.add_argument("--sim-rate", type=float, default=200.0, help="MuJoCo check rate (Hz)")
     p.add_argument("--float32", action="store_true", help="run the loop in float32 (default float64)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a numeric loop setting (repeatable): one of " + ", ".join(SETTABLE)
+                        + " (see jaxplan.realtime.Config; replan.* are planner.ReplanParams)")
+
+
+#: the numeric loop settings ``--set`` may change (the traced fields of realtime.Config)
+SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap",
+            "kf_gate", "replan.margin", "replan.k_sigma",
+            "replan.limit_scale", "replan.self_margin")
+
+
+def settings(args) -> dict[str, float]:
+    """``--set NAME=VALUE`` options as ``{name: value}`` (ValueError naming the bad one)."""
+    out = {}
+    for item in args.set:
+        name, eq, value = str(item).partition("=")
+        if not eq or name not in SETTABLE:
+            raise ValueError(f"--set must be NAME=VALUE with NAME one of {', '.join(SETTABLE)}, got {item!r}")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise ValueError(f"--set {name} must be a number, got {value!r}") from None
+    return out
 
 
 def check_arguments(args) -> None:
@@ -89,14 +114,21 @@ def check_arguments(args) -> None:
     _args.positive_float("--sim-rate", args.sim_rate, "Hz")
     if args.frames < 2:
         raise ValueError(f"--frames must be an integer >= 2, got {args.frames}")
+    loop_config(args)  # --set values through Config's own checks
     _args.out_dir("--out", args.out)
 
 
 def loop_config(args) -> realtime.Config:
-    """The loop's :class:`jaxplan.realtime.Config`: the sizes of the command line, the rest
-    ``Config``'s defaults."""
-    return realtime.Config(frame_rate=FRAME_RATE, num_frames=args.frames, num_particles=args.particles,
-                           archive_size=args.archive, num_iterations=args.iterations)
+    """The loop's :class:`jaxplan.realtime.Config`: the sizes and ``--set`` values of the
+    command line, the rest ``Config``'s defaults."""
+    values = settings(args)
+    top = {k: v for k, v in values.items() if not k.startswith("replan.")}
+    replan = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("replan.")}
+    cfg = realtime.Config(frame_rate=FRAME_RATE, num_frames=args.frames, num_particles=args.particles,
+                          archive_size=args.archive, num_iterations=args.iterations, **top)
+    if replan:
+        cfg = dataclasses.replace(cfg, replan=dataclasses.replace(cfg.replan, **replan))
+    return cfg
 
 
 def scenario_batch(seed: int, indices, robot) -> scenarios.Scenario:
@@ -183,6 +215,15 @@ def compute_chunk(args, cfg: realtime.Config, robot, indices: list[int], pool) -
                        "scenario_frames": args.chunk * cfg.num_frames}}
 
 
+def _command(args) -> str:
+    """The command that reproduces the sweep, every option written out."""
+    opts = {"scenarios": args.scenarios, "seed": args.seed, "out": args.out, "frames": args.frames,
+            "particles": args.particles, "archive": args.archive, "iterations": args.iterations,
+            "chunk": args.chunk, "batch-mode": args.batch_mode, "sim-rate": args.sim_rate}
+    words = [f"--{k} {v}" for k, v in opts.items()] + [f"--set {item}" for item in args.set]
+    return "jaxplan sweep " + " ".join(words) + (" --float32" if args.float32 else "")
+
+
 def run(args) -> int:
     check_arguments(args)
     if not args.float32:
@@ -212,11 +253,12 @@ def run(args) -> int:
     provenance.write_json(out / "summary.json", summary)
     provenance.write_json(out / "speed.json", _sweep_report.speed(chunks))
     provenance.write_json(out / "provenance.json", provenance.metadata(config, args.seed) |
-                          {"command": " ".join(["jaxplan sweep", *sys.argv[2:]])})
+                          {"command": _command(args)})
     _sweep_report.write_csv(out / "scenarios.csv", rows)
+    provenance.write_text(out / "summary.md", _sweep_report.markdown(summary, _command(args)))
     _sweep_report.plots(out, rows)
     _sweep_report.print_summary(summary)
-    log("sweep", f"wrote {out}/summary.json, speed.json, scenarios.csv and 3 PNGs")
+    log("sweep", f"wrote {out}/summary.json, summary.md, speed.json, scenarios.csv and 3 PNGs")
     return 0
 
 

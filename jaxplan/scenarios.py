@@ -24,6 +24,7 @@ reference pose.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -32,7 +33,7 @@ import numpy as np
 from jaxplan._checks import bad_value
 from jaxplan._pytree import static_field
 from jaxplan import kinematics, planner, trajectory
-from jaxplan.envelope import Obstacles, self_clearance
+from jaxplan.envelope import Obstacles, clearance, self_clearance
 from jaxplan.prediction import camera as camera_mod
 from jaxplan.prediction import motion
 from jaxplan.robot import Robot, irb120
@@ -324,9 +325,15 @@ def _random_configuration(key, robot: Robot, n_candidates: int = 16) -> Array:
     return cand[jnp.argmax(ok)]
 
 
+#: draws per obstacle in :func:`sample` to find one that starts clear of the robot
+START_TRIES = 16
+#: s: the first part of the nominal motion that :func:`sample`'s obstacles keep clear of
+START_WINDOW = 0.5
+
+
 def sample(key, n: int, *, max_obstacles: int = 3, duration: float = 12.0, truth_dt: float = 0.01,
            radius=(0.04, 0.10), noise_scale=(0.5, 2.0), dropout=(0.0, 0.15),
-           robot: Robot | None = None) -> Scenario:
+           start_clearance: float = 0.10, robot: Robot | None = None) -> Scenario:
     """A batch of ``n`` random scenarios from one key (leaves get a leading axis ``n``).
 
     Each scenario: random start and goal configurations (reachable, tool above 0.12 m, no
@@ -336,16 +343,39 @@ def sample(key, n: int, *, max_obstacles: int = 3, duration: float = 12.0, truth
     point at that time), radii in ``radius`` (m), camera noise scaled by a factor in
     ``noise_scale`` and dropout probability in ``dropout``.
 
+    No obstacle starts in or at the robot: each is drawn up to :data:`START_TRIES` times (crossing
+    point, time, model, radius) and the first draw that keeps at least ``start_clearance`` (m)
+    from the robot's envelope on the nominal motion during its first :data:`START_WINDOW` s is
+    kept (if none does, the draw that comes least close). A scenario whose obstacle is inside the
+    arm when first seen, or reaches it before the camera has seen it for a few frames, tests
+    nothing a planner can do.
+
     Raises:
         ValueError: naming the argument: ``key`` not a PRNG key; ``n``, ``max_obstacles`` not ints
             >= 1; ``duration``, ``truth_dt`` not finite and > 0 (or ``truth_dt > duration``);
             ``radius``, ``noise_scale`` not finite (lo, hi) pairs with 0 < lo <= hi; ``dropout``
-            not one with 0 <= lo <= hi < 1; a robot of the wrong type.
+            not one with 0 <= lo <= hi < 1; ``start_clearance`` not finite and >= 0; a robot of
+            the wrong type.
     """
     _check_sample(key, n, max_obstacles, duration, truth_dt, radius, noise_scale, dropout, robot)
+    if (isinstance(start_clearance, (bool, np.bool_))
+            or not isinstance(start_clearance, (int, float, np.integer, np.floating))
+            or not np.isfinite(start_clearance) or start_clearance < 0):
+        raise bad_value("start_clearance", start_clearance, "a finite number >= 0 (m)")
     robot = irb120() if robot is None else robot
     ts = _truth_grid(duration, truth_dt).astype(robot.dtype)
-    base_cam = camera_mod.kinect(dtype=robot.dtype)
+    ranges = jnp.asarray([radius, noise_scale, dropout], robot.dtype)
+    qs, qg, p, v, r, mask, cam = _sample_batch(jax.random.split(key, n), robot, ts, camera_mod.kinect(dtype=robot.dtype),
+                                               ranges, jnp.asarray(start_clearance, robot.dtype), max_obstacles)
+    return Scenario(q_start=qs, q_goal=qg, obstacle_p=p, obstacle_v=v, obstacle_radius=r,
+                    obstacle_mask=mask, camera=cam, truth_dt=truth_dt, name="random")
+
+
+@functools.partial(jax.jit, static_argnames=("max_obstacles",))
+def _sample_batch(keys, robot: Robot, ts, base_cam, ranges, start_clearance, max_obstacles: int):
+    """:func:`sample`'s work, one compile per robot dtype, grid length and ``max_obstacles``
+    (``ranges`` rows: radius, noise scale, dropout; traced)."""
+    (r_lo, r_hi), (n_lo, n_hi), (d_lo, d_hi) = ranges
 
     def one(key):
         ks, kg, kn, kobs, kcam = jax.random.split(key, 5)
@@ -365,23 +395,38 @@ def sample(key, n: int, *, max_obstacles: int = 3, duration: float = 12.0, truth
             which = jax.random.randint(jax.random.fold_in(km, 7), (), 0, len(_MOTION_NAMES))
             p = jnp.stack([m.p for m in motions])[which]
             v = jnp.stack([m.v for m in motions])[which]
-            r = jax.random.uniform(kr, (), robot.dtype, radius[0], radius[1])
+            r = jax.random.uniform(kr, (), robot.dtype, r_lo, r_hi)
             return p, v, r
 
-        p, v, r = jax.vmap(obstacle)(jax.random.split(kobs, max_obstacles))
+        t_w = jnp.linspace(0.0, START_WINDOW, 11).astype(robot.dtype)
+        q_w = trajectory.sample(plan, t_w)[0]  # (11, 6) the nominal motion's first START_WINDOW s
+
+        def start_gap(p, r):
+            """Smallest clearance (m) of one draw to the nominal motion over the window."""
+            p_w = jax.vmap(lambda c: jnp.interp(t_w, ts, c), in_axes=1, out_axes=1)(p)  # (11, 3)
+            o = Obstacles(a=p_w[:, None], b=p_w[:, None], radius=jnp.broadcast_to(r, (11, 1)),
+                          mask=jnp.ones((11, 1), bool))
+            return jnp.min(jax.vmap(lambda q, oi: clearance(robot, q, oi))(q_w, o))
+
+        def away(k):  # the first of START_TRIES draws that starts clear of the robot
+            p, v, r = jax.vmap(obstacle)(jax.random.split(k, START_TRIES))
+            c = jax.vmap(start_gap)(p, r)
+            ok = c >= start_clearance
+            i = jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(c))
+            return p[i], v[i], r[i]
+
+        p, v, r = jax.vmap(away)(jax.random.split(kobs, max_obstacles))
         mask = jnp.arange(max_obstacles) < num
         kc1, kc2 = jax.random.split(kcam)
-        scale = jax.random.uniform(kc1, (), robot.dtype, noise_scale[0], noise_scale[1])
+        scale = jax.random.uniform(kc1, (), robot.dtype, n_lo, n_hi)
         cam = dataclasses.replace(
             base_cam,
             axial_c0=base_cam.axial_c0 * scale, axial_c1=base_cam.axial_c1 * scale,
             lateral_px=base_cam.lateral_px * scale, centroid_std=base_cam.centroid_std * scale,
-            dropout_prob=jax.random.uniform(kc2, (), robot.dtype, dropout[0], dropout[1]))
+            dropout_prob=jax.random.uniform(kc2, (), robot.dtype, d_lo, d_hi))
         return qs, qg, jnp.swapaxes(p, 0, 1), jnp.swapaxes(v, 0, 1), r, mask, cam
 
-    qs, qg, p, v, r, mask, cam = jax.jit(jax.vmap(one))(jax.random.split(key, n))
-    return Scenario(q_start=qs, q_goal=qg, obstacle_p=p, obstacle_v=v, obstacle_radius=r,
-                    obstacle_mask=mask, camera=cam, truth_dt=truth_dt, name="random")
+    return jax.vmap(one)(keys)
 
 
 def _check_sample(key, n, max_obstacles, duration, truth_dt, radius, noise_scale, dropout, robot) -> None:

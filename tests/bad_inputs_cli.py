@@ -171,6 +171,11 @@ CASES += [
     _in_tmp("cli/sweep-workers-negative", [*SWEEP, "--workers", "-1"], "--workers", ">= 0"),
     _in_tmp("cli/sweep-out-is-a-file", ["sweep", "--out", "TMP/f"], "--out", "existing file", files={"f": "x"}),
     cli_rejects("cli/sweep-batch-mode-unknown", ["sweep", "--batch-mode", "pmap"], "--batch-mode", "invalid choice"),
+    _in_tmp("cli/sweep-set-unknown", [*SWEEP, "--set", "swarm=3"], "--set", "NAME=VALUE with NAME one of"),
+    _in_tmp("cli/sweep-set-not-a-number", [*SWEEP, "--set", "trigger_margin=wide"], "--set trigger_margin",
+            "a number"),
+    _in_tmp("cli/sweep-set-out-of-range", [*SWEEP, "--set", "replan.limit_scale=1.5"],
+            "Config.replan.limit_scale", "<= 1.0"),
 ]
 
 

@@ -66,6 +66,30 @@ def test_random_batch_is_reproducible_and_sane(robot):
     assert one.q_start.shape == (6,)
 
 
+def test_random_obstacles_keep_clear_of_the_start_of_the_motion_in_mujoco(robot):
+    """sample's start rule checked by MuJoCo's distances (sim.validate) on the nominal motion's
+    first START_WINDOW seconds, not by the envelope that sample uses."""
+    from jaxplan import sim, trajectory
+
+    def start_distances(batch):
+        out = []
+        for i in range(batch.q_start.shape[0]):
+            sc = scenarios.index(batch, i)
+            T = trajectory.rest_to_rest_time(robot, sc.q_goal - sc.q_start, 0.5)
+            z = jnp.zeros(6)
+            plan = trajectory.through_vias(sc.q_start, z, z, jnp.zeros((0, 6)), sc.q_goal, T[None])
+            t = np.linspace(0.0, scenarios.START_WINDOW, 26)
+            q = np.asarray(trajectory.sample(plan, jnp.asarray(t))[0])
+            out.append(sim.validate(sim.from_samples(t, q), sc, robot=robot).min_distance)
+        return np.array(out)
+
+    key = jax.random.PRNGKey(3)
+    kept = start_distances(scenarios.sample(key, 6, duration=1.0, robot=robot))
+    assert (kept >= 0.10 - 2e-3).all(), kept
+    loose = start_distances(scenarios.sample(key, 6, duration=1.0, start_clearance=0.0, robot=robot))
+    assert loose.min() < 0.10, loose  # without the rule some obstacle comes near or into the arm
+
+
 def test_bad_input_raises_value_error(robot):
     with pytest.raises(ValueError, match="obstacle_radius"):
         scenarios.paper_task(obstacle_radius=0.0, robot=robot)

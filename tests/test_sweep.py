@@ -15,7 +15,8 @@ import pytest
 from experiments import sweep
 
 ARGS = ["--scenarios", "3", "--seed", "5", "--frames", "24", "--particles", "4", "--archive", "4",
-        "--iterations", "2", "--chunk", "2", "--workers", "1", "--sim-rate", "100"]
+        "--iterations", "2", "--chunk", "2", "--workers", "1", "--sim-rate", "100",
+        "--set", "trigger_margin=0.06"]
 
 
 def _args(out):
@@ -48,10 +49,13 @@ def test_outputs_and_their_consistency(swept):
     assert summary["robot_caused_contact_runs"]["count"] + summary["obstacle_caused_contact_runs"]["count"] == k
     speed = json.loads((swept / "speed.json").read_text())
     assert speed["scenario_frames"] == 2 * 2 * 24 and speed["scenario_frames_per_s"] > 0
+    md = (swept / "summary.md").read_text()
+    assert f"| runs with a MuJoCo robot-obstacle contact | {k} / 3 |" in md
+    assert "--seed 5" in md and "--set trigger_margin=0.06" in md  # the command that reproduces it
 
 
 def test_resume_after_a_lost_and_a_tampered_chunk_is_byte_identical(swept):
-    before = {n: (swept / n).read_bytes() for n in ("summary.json", "scenarios.csv")}
+    before = {n: (swept / n).read_bytes() for n in ("summary.json", "summary.md", "scenarios.csv")}
     first, second = sorted((swept / "chunks").glob("chunk_*.json"))
     second.unlink()  # killed before this chunk was written (writes are atomic)
     data = json.loads(first.read_text())
