@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import time
 
 import jaxplan  # noqa: F401  (sets XLA flags before jax)
@@ -18,7 +17,7 @@ import numpy as np
 
 from experiments import _args
 from experiments._args import at_least
-from jaxplan import metrics, provenance, realtime, scenarios, sim
+from jaxplan import _env, metrics, provenance, realtime, scenarios, sim
 
 
 def add_loop_arguments(p: argparse.ArgumentParser, *, seeds: int = 20) -> None:
@@ -69,15 +68,8 @@ def loop_config(args, *, optimizer: str = "r2smmopso", prediction: str = "kf") -
 
 
 def enable_compile_cache() -> None:
-    """Persist XLA compilations across processes (table3, fig8, fig9 and resumed runs share them).
-
-    Folder: ``$JAXPLAN_COMPILE_CACHE`` or ``~/.cache/jaxplan/xla``; set it to ``off`` to disable.
-    """
-    where = os.environ.get("JAXPLAN_COMPILE_CACHE", os.path.expanduser("~/.cache/jaxplan/xla"))
-    if where == "off":
-        return
-    jax.config.update("jax_compilation_cache_dir", where)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    """Persist XLA compilations across processes (:func:`jaxplan._env.enable_compile_cache`)."""
+    _env.enable_compile_cache()
 
 
 def start() -> None:

@@ -52,3 +52,20 @@ def import_mjx():
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         from mujoco import mjx  # noqa: PLC0415
     return mjx
+
+
+def enable_compile_cache() -> None:
+    """Persist XLA compilations across processes: every ``jaxplan`` command calls this, so a
+    second run of the same command (or a resumed study) loads its executables instead of
+    compiling them again.
+
+    Folder: ``$JAXPLAN_COMPILE_CACHE`` or ``~/.cache/jaxplan/xla``; set it to ``off`` to disable.
+    Only compilations that took at least a second are stored.
+    """
+    where = os.environ.get("JAXPLAN_COMPILE_CACHE", os.path.expanduser("~/.cache/jaxplan/xla"))
+    if where == "off":
+        return
+    import jax  # noqa: PLC0415  (this module does not import jax at import time)
+
+    jax.config.update("jax_compilation_cache_dir", where)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)

@@ -73,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     from jaxplan import _env  # noqa: PLC0415
 
     _env.configure_xla_flags()
+    _env.enable_compile_cache()
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(command if command in COMMANDS else None)
