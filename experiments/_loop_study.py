@@ -11,13 +11,13 @@ import argparse
 import math
 import time
 
-import jaxplan  # noqa: F401  (sets XLA flags before jax)
+import jaxplan  # (sets XLA flags before jax)
 import jax
 import numpy as np
 
 from experiments import _args
 from experiments._args import at_least
-from jaxplan import _env, metrics, provenance, realtime, scenarios, sim
+from jaxplan import metrics, provenance, realtime, scenarios, sim
 
 
 def add_loop_arguments(p: argparse.ArgumentParser, *, seeds: int = 20) -> None:
@@ -68,8 +68,8 @@ def loop_config(args, *, optimizer: str = "r2smmopso", prediction: str = "kf") -
 
 
 def enable_compile_cache() -> None:
-    """Persist XLA compilations across processes (:func:`jaxplan._env.enable_compile_cache`)."""
-    _env.enable_compile_cache()
+    """Persist XLA compilations across processes (:func:`jaxplan.enable_compile_cache`)."""
+    jaxplan.enable_compile_cache()
 
 
 def start() -> None:

@@ -7,6 +7,7 @@ Public names (a contract: code outside the repository calls them):
     irb120, Robot            the robot model (``jaxplan.robot``)
     fk, ik                   kinematics (``jaxplan.kinematics``)
     clearance, Obstacles     envelope-obstacle signed distance (``jaxplan.envelope``)
+    enable_compile_cache     persist XLA compilations on disk (every CLI command calls it)
 Submodules imported here: robot, kinematics, geometry, envelope, dynamics. Import the others
 where needed: trajectory, objectives, prediction, moo, planner, realtime, scenarios, sim,
 metrics, provenance, cli.
@@ -25,9 +26,11 @@ from jaxplan.envelope import Obstacles, clearance  # noqa: E402
 from jaxplan.kinematics import fk, ik  # noqa: E402
 from jaxplan.robot import Robot, irb120  # noqa: E402
 
+enable_compile_cache = _env.enable_compile_cache
+
 __version__ = "0.1.0"
 
 __all__ = [
-    "irb120", "Robot", "fk", "ik", "clearance", "Obstacles",
+    "irb120", "Robot", "fk", "ik", "clearance", "Obstacles", "enable_compile_cache",
     "robot", "kinematics", "geometry", "envelope", "dynamics",
 ]

@@ -157,7 +157,7 @@ def _rows(X, B):
     return X if X.shape[0] == B else jnp.concatenate([X, jnp.broadcast_to(X[:1], (B - X.shape[0],) + X.shape[1:])])
 
 
-def step(key, state: State, problem: Problem, select: Select, spec: CoreSpec):
+def step(key, state: State, problem: Problem, select: Select, spec: CoreSpec):  # long: the four stages share keys
     """One MMOPSO iteration with the settings ``spec`` -> ``(state, trace_row)``.
 
     The swarm's move and the archive search each need one batch of evaluations, the second
