@@ -179,6 +179,7 @@ def _edge_cases(problem):
     return np.concatenate([X, _random_x(problem, NUM_PARTICLES - 4, 3)])
 
 
+@pytest.mark.slow  # its own compile of the vmapped objective (~1 min): not in the CI command
 def test_vmap_over_particles_and_problems_equals_loops(example):
     X = _edge_cases(example)
     F, V = EV_PARTICLES(example, X)

@@ -272,6 +272,7 @@ def test_fallback_backs_away_from_an_obstacle_predicted_at_the_stop_point(robot)
     assert float(jnp.min(later)) > float(jnp.min(stop_clear[1:])) + 0.01
 
 
+@pytest.mark.slow  # the vmapped frame step's own compile (~2 min): not in the CI command
 def test_run_is_a_python_loop_of_loop_step_and_vmap_is_each_alone(loop, vinit, vstep, crossing, far):
     """``run`` (one lax.scan per scenario) and a Python loop over ``vmap(loop.init)`` and the
     jitted ``vmap(loop.step)`` on both scenarios at once (one compile for both checks) record
@@ -288,6 +289,7 @@ def test_run_is_a_python_loop_of_loop_step_and_vmap_is_each_alone(loop, vinit, v
         _assert_same_frames(got, want, min(_first_trigger(want), num))
 
 
+@pytest.mark.slow  # shares that compile
 def test_init_and_step_compile_once(loop, vinit, vstep, crossing, far):
     """Other scenarios and keys of the same shapes reuse the compiled ``init`` and ``step``."""
     keys = jnp.stack([jax.random.PRNGKey(1), jax.random.PRNGKey(2)])

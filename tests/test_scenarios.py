@@ -83,10 +83,11 @@ def test_random_obstacles_keep_clear_of_the_start_of_the_motion_in_mujoco(robot)
             out.append(sim.validate(sim.from_samples(t, q), sc, robot=robot).min_distance)
         return np.array(out)
 
-    key = jax.random.PRNGKey(3)
-    kept = start_distances(scenarios.sample(key, 6, duration=1.0, robot=robot))
+    key = jax.random.PRNGKey(3)  # the shapes of the test above: one compile for the file
+    kept = start_distances(scenarios.sample(key, 3, max_obstacles=2, duration=4.0, robot=robot))
     assert (kept >= 0.10 - 2e-3).all(), kept
-    loose = start_distances(scenarios.sample(key, 6, duration=1.0, start_clearance=0.0, robot=robot))
+    loose = start_distances(scenarios.sample(key, 3, max_obstacles=2, duration=4.0, start_clearance=0.0,
+                                             robot=robot))
     assert loose.min() < 0.10, loose  # without the rule some obstacle comes near or into the arm
 
 
