@@ -92,6 +92,7 @@ def _leaves(tree):
     return [np.asarray(a) for a in jax.tree_util.tree_leaves(tree)]
 
 
+@pytest.mark.slow  # the looped fixture's own compiles (~1 min): not in the CI command
 def test_solve_jit_does_not_compile_again_for_a_new_key(looped):
     sols, compiles = looped
     assert compiles[1] == compiles[0] > 0
@@ -104,6 +105,7 @@ def test_solve_is_the_hand_wiring(batched):
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.slow  # shares the looped fixture
 def test_vmap_over_keys_and_problems_is_the_loop(batched, looped):
     sols = batched[0]
     for j, alone in enumerate(looped[0]):
