@@ -33,6 +33,8 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, seeds: int = 20) -> None:
     p.add_argument("--segments", type=int, default=3, help="quintic segments per plan")
     p.add_argument("--samples", type=int, default=8, help="clearance samples per segment")
     p.add_argument("--sim-rate", type=float, default=1000.0, help="MuJoCo check rate (Hz)")
+    p.add_argument("--latency-frames", type=int, default=1,
+                   help="a re-plan's latency budget in camera frames (Config.replan_latency_frames; default 1)")
 
 
 def check_loop_arguments(args) -> None:
@@ -40,13 +42,15 @@ def check_loop_arguments(args) -> None:
 
     Raises:
         ValueError: naming the option, its value and what is allowed: --seeds, --particles,
-            --archive, --iterations, --segments, --samples integers >= 1; --seed0 >= 0;
+            --archive, --iterations, --segments, --samples integers >= 1; --seed0 and
+            --latency-frames >= 0;
             --frames and --horizon-points >= 2; --horizon (s) and --sim-rate (Hz) finite and
             > 0, the MuJoCo check at least at the camera's 30 Hz.
     """
     for option in ("--seeds", "--particles", "--archive", "--iterations", "--segments", "--samples"):
         _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
     _args.nonneg_int("--seed0", args.seed0)
+    _args.nonneg_int("--latency-frames", args.latency_frames)
     at_least("--frames", args.frames, 2)
     at_least("--horizon-points", args.horizon_points, 2)
     _args.positive_float("--horizon", args.horizon, "s")
@@ -64,7 +68,8 @@ def loop_config(args, *, optimizer: str = "r2smmopso", prediction: str = "kf") -
         optimizer=optimizer, prediction=prediction, frame_rate=30.0, num_frames=args.frames,
         horizon=args.horizon, horizon_points=args.horizon_points, num_particles=args.particles,
         archive_size=args.archive, num_iterations=args.iterations, num_segments=args.segments,
-        num_samples=args.samples, t_min=0.15, warm_start=True)  # margins, noise, decays: Config's defaults
+        num_samples=args.samples, t_min=0.15, warm_start=True,
+        replan_latency_frames=args.latency_frames)  # margins, noise, decays: Config's defaults
 
 
 def enable_compile_cache() -> None:

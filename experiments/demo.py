@@ -35,6 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from jaxplan import moo  # noqa: PLC0415
 
     p.add_argument("--optimizer", default="r2smmopso", choices=list(moo.OPTIMIZERS))
+    p.add_argument("--latency-frames", type=int, default=1,
+                   help="a re-plan's latency budget in camera frames (Config.replan_latency_frames, default 1): "
+                        "the plan starts from the state at adoption, that many frames after the decision")
     p.add_argument("--prediction", default="kf", choices=["kf", "static"],
                    help="kf: Kalman forecast; static: obstacle assumed still at its last measurement")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -51,7 +54,7 @@ def check_arguments(args: argparse.Namespace) -> None:
 
     Raises:
         ValueError: naming the option, its value and what is allowed: --frames an integer >= 2,
-            --particles and --iterations >= 1, --seed >= 0; --out a writable folder (not an
+            --particles and --iterations >= 1, --seed and --latency-frames >= 0; --out a writable folder (not an
             existing file, nor under one) in which none of :data:`OUTPUTS` is a folder.
     """
     from experiments import _args  # noqa: PLC0415
@@ -61,6 +64,7 @@ def check_arguments(args: argparse.Namespace) -> None:
     _args.positive_int("--particles", args.particles)
     _args.positive_int("--iterations", args.iterations)
     _args.nonneg_int("--seed", args.seed)
+    _args.nonneg_int("--latency-frames", args.latency_frames)
     out = _args.out_dir("--out", args.out)
     for name in OUTPUTS:
         _args.out_file("--out", out / name)
@@ -82,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
     scenario = scenarios.paper_task(seed=args.seed, robot=robot)
     config = realtime.Config(num_frames=args.frames, num_particles=args.particles,
                              archive_size=args.particles, num_iterations=args.iterations,
-                             optimizer=args.optimizer, prediction=args.prediction)
+                             optimizer=args.optimizer, prediction=args.prediction,
+                             replan_latency_frames=args.latency_frames)
     print(f"jaxplan demo: paper task, seed {args.seed}, {args.frames} frames at {config.frame_rate:g} Hz, "
           f"{args.optimizer} ({args.particles} particles x {args.iterations} iterations), prediction {args.prediction}",
           flush=True)
@@ -166,7 +171,11 @@ def _summary(args, trace, timing, report, dense, first, before, after) -> dict:
         "within_limits_dense": report.within_limits,
         "max_jerk_per_joint": report.max_abs_qddd.tolist(),
         "paper_max_jerk": 5.784,
-        "latency_ms": metrics.latency_ms(timing["latency_s"], replanned | fallback),
+        "latency_ms": metrics.latency_ms(timing["latency_s"], replanned | fallback,
+                                         budget_s=args.latency_frames / trace.frame_rate,
+                                         frame_period_s=1.0 / trace.frame_rate),
+        "frame_rate_hz": trace.frame_rate,
+        "replan_latency_frames": args.latency_frames,
         "compile_s": timing["compile_s"],
         "wall_s": None,
         "validation": report.to_dict(),
@@ -230,8 +239,12 @@ def _print_report(args, summary, report, timing, first) -> None:
           f"within limits (1 kHz): {report.within_limits}")
     print(f"  re-plans {summary['replans']}, fallbacks {summary['fallbacks']}, reached goal {summary['reached_goal']}")
     print(f"  max |jerk| per joint {np.round(report.max_abs_qddd, 2).tolist()} rad/s^3 (paper: < 5.784)")
-    print(f"  latency per frame: median {summary['latency_ms']['median']:.2f} ms, p95 "
-          f"{summary['latency_ms']['p95']:.1f} ms; compile {timing['compile_s']:.1f} s (apart)")
+    lat = summary["latency_ms"]
+    print(f"  achieved frame time: median {lat['median']:.2f} ms, p95 {lat['p95']:.1f} ms, max {lat['max']:.1f} ms "
+          f"({lat['frames_over_period']}/{len(timing['latency_s'])} frames over the {1000 / summary['frame_rate_hz']:.1f} ms "
+          f"camera period); compile {timing['compile_s']:.1f} s (apart)")
+    print(f"  re-plans over their latency budget ({args.latency_frames} frame(s) = {lat['budget_ms']:.1f} ms):"
+          f" {lat['overruns']}/{lat['decisions']}")
     print(f"  wrote {out}/summary.json, trajectory.npz" + ("" if args.no_figures else ", fig5.png, fig8.png")
           + ("" if getattr(args, "no_animation", False) else ", animation.gif")
           + f" in {summary['wall_s']:.0f} s")

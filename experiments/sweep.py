@@ -74,6 +74,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--archive", type=int, default=24, help="optimiser archive size")
     p.add_argument("--iterations", type=int, default=16, help="optimiser iterations per re-plan")
     p.add_argument("--chunk", type=int, default=8, help="scenarios per jitted call")
+    p.add_argument("--latency-frames", type=int, default=1,
+                   help="a re-plan's latency budget in camera frames (Config.replan_latency_frames; default 1)")
     p.add_argument("--batch-mode", default="map", choices=realtime.BATCH_MODES,
                    help="how a chunk runs its scenarios: map (one after another; re-plans only when "
                         "triggered) or vmap (lock-step; best on a GPU)")
@@ -110,6 +112,7 @@ def check_arguments(args) -> None:
     for name in ("scenarios", "frames", "particles", "archive", "iterations", "chunk"):
         _args.positive_int(f"--{name}", getattr(args, name))
     _args.nonneg_int("--seed", args.seed)
+    _args.nonneg_int("--latency-frames", args.latency_frames)
     _args.nonneg_int("--workers", args.workers)
     _args.positive_float("--sim-rate", args.sim_rate, "Hz")
     if args.frames < 2:
@@ -125,7 +128,8 @@ def loop_config(args) -> realtime.Config:
     top = {k: v for k, v in values.items() if not k.startswith("replan.")}
     replan = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("replan.")}
     cfg = realtime.Config(frame_rate=FRAME_RATE, num_frames=args.frames, num_particles=args.particles,
-                          archive_size=args.archive, num_iterations=args.iterations, **top)
+                          archive_size=args.archive, num_iterations=args.iterations,
+                          replan_latency_frames=args.latency_frames, **top)
     if replan:
         cfg = dataclasses.replace(cfg, replan=dataclasses.replace(cfg.replan, **replan))
     return cfg

@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "check": "experiments.check",
     "bench-core": "experiments.bench_core",
     "bench-evaluate": "experiments.bench_evaluate",
+    "bench-replan": "experiments.bench_replan",
     "abc-study": "experiments.abc_study",
     "uf-comparison": "experiments.uf_comparison",
     "bench-moo": "experiments.bench_moo",

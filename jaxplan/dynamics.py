@@ -9,7 +9,8 @@ disabled (the planner has its own collision model; docs/design.md, "Performance 
 inverse dynamics would otherwise run collision first).
 
 :func:`inverse_dynamics` runs the smooth-dynamics kernels of ``mujoco.mjx.inverse``
-(kinematics, com_pos, crb, com_vel, rne, mul_m: tau = M(q) qdd + c(q, qd) + g(q)) and skips the
+(kinematics, com_pos, com_vel, rne with the acceleration term: tau = M(q) qdd + c(q, qd) + g(q)
+in one Newton-Euler pass, no mass matrix) and skips the
 collision, constraint, sensor and passive-force stages, which this model does not have (faster
 to compile; tested equal to the C ``mj_inverse``). The MJX
 model's *structure* (tree, joint types) comes from a MuJoCo model compiled once per robot
@@ -250,6 +251,26 @@ def dynamics_model(robot: Robot):
                      body_inertia=body_inertia, body_iquat=body_iquat, opt=opt)
 
 
+@jax.jit
+def _smooth_inverse(m, d0, qi, qdi, qddi):
+    """tau of one state ``(6,)``: the smooth-dynamics part of ``mjx.inverse`` (no collision,
+    constraints, sensors, passive forces: the model has none), as C MuJoCo's ``mj_inverse`` does
+    it: recursive Newton-Euler with the acceleration term (``rne`` flg_acc), tau = M(q) qdd +
+    bias(q, qd) in one pass -- no composite-rigid-body mass matrix (``crb``), no ``mul_m``.
+
+    Jitted on its own and written for one state: JAX traces MJX's Python once per model
+    structure and dtype and reuses that trace at every call site (the optimiser's swarm and
+    archive evaluations, every compile in the process); ``vmap`` then batches the traced
+    program, which is much cheaper than tracing MJX under ``vmap`` again.
+    """
+    mjx = _env.import_mjx()
+    d = d0.replace(qpos=qi, qvel=qdi, qacc=qddi)
+    d = mjx.kinematics(m, d)
+    d = mjx.com_pos(m, d)
+    d = mjx.com_vel(m, d)
+    return mjx.rne(m, d, flg_acc=True).qfrc_bias
+
+
 def inverse_dynamics(robot: Robot, q, qd, qdd) -> Array:
     """Joint torques that produce ``qdd`` at state ``(q, qd)``: tau = M(q) qdd + C(q, qd) qd + g(q).
 
@@ -272,20 +293,10 @@ def inverse_dynamics(robot: Robot, q, qd, qdd) -> Array:
     m = dynamics_model(robot_d)
     d0 = _cast_floats(mjx.make_data(m), dtype)
 
-    def one(qi, qdi, qddi):
-        # The smooth-dynamics part of mjx.inverse (no collision, constraints, sensors, passive
-        # forces: the model has none): tau = M(q) qdd + bias(q, qd) with MJX's own kernels.
-        d = d0.replace(qpos=qi, qvel=qdi, qacc=qddi)
-        d = mjx.kinematics(m, d)
-        d = mjx.com_pos(m, d)
-        d = mjx.crb(m, d)
-        d = mjx.com_vel(m, d)
-        d = mjx.rne(m, d)
-        return d.qfrc_bias + mjx.mul_m(m, d, qddi)
-
+    tau = jax.vmap(_smooth_inverse, in_axes=(None, None, 0, 0, 0))(m, d0, *flat)
     # With x64 enabled, MJX's numpy constants promote float32 work to float64: return the dtype
     # that was asked for.
-    tau = jax.vmap(one)(*flat).astype(dtype)
+    tau = tau.astype(dtype)
     return tau.reshape(batch + (NUM_JOINTS,))
 
 

@@ -95,19 +95,23 @@ def max_abs_per_joint(**series) -> dict[str, list[float]]:
 
 
 def plan_switches(replanned, fallback) -> np.ndarray:
-    """Indices of the frames that adopted a new plan (an optimised re-plan or a fallback stop)."""
+    """Indices of the frames that decided a new plan (an optimised re-plan or a fallback stop).
+
+    The plan becomes active ``Config.replan_latency_frames`` frames later (the frames'
+    ``adopted`` flag marks those frames)."""
     return np.flatnonzero(np.asarray(replanned) | np.asarray(fallback))
 
 
 def splice_jumps(frames) -> dict[str, float]:
     """Largest jump of q, qd, qdd at a plan switch: the old plan against the new one at ``t_k``.
 
-    At every frame ``k > 0`` that adopted a new plan, both the previous frame's active plan and
-    the new one are sampled at the frame's time; a C2 splice gives zero jumps.
+    At every frame ``k > 0`` that adopted a new plan (``adopted`` where the frames record it,
+    else the frames that decided one: latency 0), both the previous frame's active plan and the
+    new one are sampled at the frame's time; a C2 splice gives zero jumps.
 
     Args:
         frames: a :class:`jaxplan.realtime.Frame` stacked over F frames (numpy or JAX arrays):
-            ``t``, ``replanned``, ``fallback``, ``plan_coeffs (F, K, J, 6)``,
+            ``t``, ``replanned``, ``fallback`` (or ``adopted``), ``plan_coeffs (F, K, J, 6)``,
             ``plan_durations (F, K)``, ``plan_t0 (F,)``.
 
     Returns:
@@ -116,7 +120,9 @@ def splice_jumps(frames) -> dict[str, float]:
     """
     f = frames
     out = {"q": 0.0, "qd": 0.0, "qdd": 0.0}
-    for k in plan_switches(f.replanned, f.fallback):
+    adopted = getattr(f, "adopted", None)
+    switches = plan_switches(f.replanned, f.fallback) if adopted is None else np.flatnonzero(np.asarray(adopted))
+    for k in switches:
         if k == 0:
             continue
         tk = jnp.asarray([float(np.asarray(f.t)[k])])
@@ -163,21 +169,33 @@ def loop_counts(frames) -> dict[str, Any]:
     }
 
 
-def latency_ms(latency_s, decided=None) -> dict[str, float | None]:
+def latency_ms(latency_s, decided=None, *, budget_s=None, frame_period_s=None) -> dict[str, Any]:
     """Per-frame wall time statistics of a timed run.
 
     Args:
         latency_s: ``(F,)`` wall time of each frame (s).
-        decided: optional ``(F,)`` bool, frames that adopted a new plan.
+        decided: optional ``(F,)`` bool, frames that decided a new plan (re-plan or fallback).
+        budget_s: optional latency budget of a decision (s): ``Config.replan_latency_frames /
+            frame_rate``; a deciding frame slower than it *overran* (its plan would not be ready
+            when the loop adopts it).
+        frame_period_s: optional camera period (s): frames slower than it are counted.
 
     Returns:
         ``median``, ``p95``, ``max`` in ms, and ``replan_median`` (ms, over ``decided`` frames;
-        None without any, or when ``decided`` is not given).
+        None without any, or when ``decided`` is not given); with ``budget_s`` and ``decided``
+        also ``budget_ms``, ``decisions`` and ``overruns`` (counts); with ``frame_period_s``
+        ``frames_over_period`` (count).
     """
     lat = 1000.0 * np.asarray(latency_s)
-    d = None if decided is None else np.asarray(decided)
-    return {"median": float(np.median(lat)), "p95": float(np.percentile(lat, 95)), "max": float(lat.max()),
-            "replan_median": float(np.median(lat[d])) if d is not None and d.any() else None}
+    d = None if decided is None else np.asarray(decided, bool)
+    out = {"median": float(np.median(lat)), "p95": float(np.percentile(lat, 95)), "max": float(lat.max()),
+           "replan_median": float(np.median(lat[d])) if d is not None and d.any() else None}
+    if budget_s is not None and d is not None:
+        out.update(budget_ms=1000.0 * float(budget_s), decisions=int(d.sum()),
+                   overruns=int(np.sum(lat[d] > 1000.0 * float(budget_s))))
+    if frame_period_s is not None:
+        out["frames_over_period"] = int(np.sum(lat > 1000.0 * float(frame_period_s)))
+    return out
 
 
 def mean_std(values: Iterable[float | None]) -> tuple[float, float, int]:

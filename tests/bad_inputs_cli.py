@@ -122,6 +122,11 @@ CASES = [
             "--chunk", ">= 1"),
     _in_tmp("cli/bench-evaluate-parts-folder-is-a-file", ["bench-evaluate", "--out", "TMP/e.json"], "--out",
             "existing file", files={"e_parts": "x"}),
+    _in_tmp("cli/bench-replan-pairs-of-unequal-length", ["bench-replan", "--particles", "32,64", "--iterations", "20",
+                                                         "--out", "TMP/r.json"], "--particles", "same length"),
+    _in_tmp("cli/bench-replan-runs-1", ["bench-replan", "--runs", "1", "--out", "TMP/r.json"], "--runs", ">= 2"),
+    _in_tmp("cli/demo-latency-frames-negative", ["demo", "--latency-frames", "-1", "--out", "TMP/demo"],
+            "--latency-frames", ">= 0"),
     _in_tmp("cli/bench-prediction-repeats-0", ["bench-prediction", "--repeats", "0", "--out", "TMP/p.json"],
             "--repeats", ">= 1"),
     _in_tmp("cli/bench-prediction-horizon-negative", ["bench-prediction", "--horizon", "-1", "--out", "TMP/p.json"],
@@ -169,6 +174,7 @@ CASES += [
     _in_tmp("cli/sweep-frames-1", [*SWEEP, "--frames", "1"], "--frames", ">= 2"),
     _in_tmp("cli/sweep-sim-rate-0", [*SWEEP, "--sim-rate", "0"], "--sim-rate", "> 0"),
     _in_tmp("cli/sweep-workers-negative", [*SWEEP, "--workers", "-1"], "--workers", ">= 0"),
+    _in_tmp("cli/sweep-latency-frames-negative", [*SWEEP, "--latency-frames", "-2"], "--latency-frames", ">= 0"),
     _in_tmp("cli/sweep-out-is-a-file", ["sweep", "--out", "TMP/f"], "--out", "existing file", files={"f": "x"}),
     cli_rejects("cli/sweep-batch-mode-unknown", ["sweep", "--batch-mode", "pmap"], "--batch-mode", "invalid choice"),
     _in_tmp("cli/sweep-set-unknown", [*SWEEP, "--set", "swarm=3"], "--set", "NAME=VALUE with NAME one of"),
@@ -190,7 +196,7 @@ def _defaults_pass():
     here = os.getcwd()
     os.chdir(ROOT)
     try:
-        for name in ("demo", "plan", "check", "bench-core", "bench-evaluate", "prediction", "bench-prediction",
+        for name in ("demo", "plan", "check", "bench-core", "bench-evaluate", "bench-replan", "prediction", "bench-prediction",
                      "bench-realtime", "table3", "fig8", "fig9", "sweep"):
             module = cli.COMMANDS[name]
             args = cli.build_parser(name).parse_args([name, *extra.get(name, [])])

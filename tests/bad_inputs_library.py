@@ -304,6 +304,10 @@ GATE = [
     rejects("library/config-kf-gate-nan", lambda: realtime.Config(kf_gate=float("nan")), "Config.kf_gate", "> 0"),
     rejects("library/config-kf-restart-after-zero", lambda: realtime.Config(kf_restart_after=0),
             "Config.kf_restart_after", ">= 1"),
+    rejects("library/config-replan-latency-negative", lambda: realtime.Config(replan_latency_frames=-1),
+            "Config.replan_latency_frames", "int >= 0"),
+    rejects("library/config-replan-latency-float", lambda: realtime.Config(replan_latency_frames=0.5),
+            "Config.replan_latency_frames", "int >= 0"),
 ]
 
 MOO = [flags("library/uf-family-float32-under-x64", _uf_family_keeps_float32)]

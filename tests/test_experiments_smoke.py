@@ -42,7 +42,7 @@ def _fake_trace(robot, scenario, num_frames=30, replan_at=10):
     n, O = num_frames, scenario.num_obstacles
     fields = {name: np.zeros((n,)) for name in realtime.Frame._fields}
     fields.update(t=t, q=states[0], qd=states[1], qdd=states[2], plan_coeffs=coeffs, plan_durations=durs,
-                  plan_t0=t0, replanned=t == tk, fallback=np.zeros(n, bool), triggered=t == tk,
+                  plan_t0=t0, replanned=t == tk, adopted=t == tk, fallback=np.zeros(n, bool), triggered=t == tk,
                   true_clearance=np.linspace(0.3, 0.05, n), at_goal=np.zeros(n, bool),
                   z=np.zeros((n, O, 3)))
     frames = realtime.Frame(**{k: jnp.asarray(v) for k, v in fields.items()})

@@ -101,6 +101,10 @@ def _one_segment_problem(q0, qg, **kwargs):
                            **kwargs)
 
 
+# Slow (its own compile of the clearance at many configurations); the whole evaluation, clearance
+# kinds included, is also compared with an independent numpy implementation in
+# tests/test_numpy_baseline.py, which CI runs.
+@pytest.mark.slow
 def test_clearance_moving_static_and_inflated_obstacles_match_numpy():
     q0 = np.array([-0.4, 0.4, 0.5, 0.0, 0.6, -0.4])
     qg = np.array([0.8, 0.7, 0.3, 0.0, 0.6, 0.8])

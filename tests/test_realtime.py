@@ -147,8 +147,13 @@ def test_seed_candidates_lie_in_the_box(robot):
 def test_splices_are_continuous_in_q_qd_qdd(crossing):
     sc, trace = crossing
     f = trace.frames
-    changed = np.flatnonzero(np.asarray(f.replanned) | np.asarray(f.fallback))
+    changed = np.flatnonzero(np.asarray(f.adopted))
     assert changed.size > 0
+    # each decided plan is adopted replan_latency_frames later, and starts there
+    L = CONFIG.replan_latency_frames
+    decided = np.flatnonzero(np.asarray(f.replanned) | np.asarray(f.fallback))
+    np.testing.assert_array_equal(changed, decided[decided + L < len(f.t)] + L)
+    np.testing.assert_allclose(np.asarray(f.plan_t0)[changed], np.asarray(f.t)[changed], atol=1e-12)
     for k in changed:
         if k == 0:
             continue
@@ -224,7 +229,11 @@ def test_problem_at_rebuilds_the_replan_problem(robot, crossing):
     f = trace.frames
     k = int(np.flatnonzero(np.asarray(f.replanned) | np.asarray(f.fallback))[0])
     problem = realtime.problem_at(trace, sc, CONFIG, k, robot=robot)
-    np.testing.assert_allclose(np.asarray(problem.q0), np.asarray(f.q[k]))
+    # planned from the state at adoption, replan_latency_frames later on the unchanged plan
+    L = CONFIG.replan_latency_frames
+    assert L >= 1
+    np.testing.assert_allclose(np.asarray(problem.q0), np.asarray(f.q[k + L]), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(problem.qd0), np.asarray(f.qd[k + L]), atol=1e-12)
     if bool(f.replanned[k]):
         F, V = jaxplan.planner.evaluate(problem, f.chosen_x[k])
         np.testing.assert_allclose(np.asarray(F), np.asarray(f.chosen_F[k]), rtol=1e-9)

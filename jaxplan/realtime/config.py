@@ -79,6 +79,14 @@ class Config:
             obstacles (:func:`jaxplan.realtime.fallback_plan`'s candidates; static). Larger steps
             let the robot move away faster; on 8 dev scenarios (sweep seed 1001) adding 0.6 and
             1.0 changed no contact, so the default stays the paper task's.
+        replan_latency_frames: a re-plan's latency budget in camera frames (static int >= 0,
+            default 1): a re-plan decided at frame k plans from the state the robot will have
+            on its current plan at frame k + L (and from the forecast shifted by L frames), and
+            the loop adopts the new plan (or the fallback stop) only at that frame; until then
+            the robot keeps to its current plan and no other re-plan starts. The plain stop of
+            an unsafe frame needs no optimiser and starts at once. 0 is the idealised
+            loop in which a re-plan takes no time. A real controller must finish the re-plan in
+            L frames: :func:`jaxplan.realtime.run_timed` measures whether it does.
         meas_std: the KF model's own measurement std (m), used only for a frame that brings no
             covariance; the loop's inputs always carry the camera's depth-dependent ``R``
             (:func:`jaxplan.prediction.camera.measurement_covs`), so the loop does not read it.
@@ -121,6 +129,7 @@ class Config:
     kf_gate: Any = GATE_CHI2
     kf_restart_after: int = static_field(RESTART_AFTER)
     evasion_steps: tuple = static_field((0.0, 0.1, 0.2, 0.35))
+    replan_latency_frames: int = static_field(1)
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
@@ -134,6 +143,9 @@ class Config:
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
                 raise bad_value(f"Config.{name}", v, f"a real number > 0 ({unit}; static)")
             in_range(f"Config.{name}", v, 0.0, lo_open=True, unit=unit)
+        lat = self.replan_latency_frames
+        if isinstance(lat, (bool, np.bool_)) or not isinstance(lat, (int, np.integer)) or lat < 0:
+            raise bad_value("Config.replan_latency_frames", lat, "an int >= 0 (camera frames; static)")
         steps = self.evasion_steps
         if (not isinstance(steps, tuple) or not steps or steps[0] != 0.0
                 or not all(isinstance(v, (int, float)) and np.isfinite(v) and v >= 0 for v in steps)):

@@ -35,8 +35,10 @@ class Frame(NamedTuple):
     predicted_clearance: Array  # of the remaining plan before the decision
     true_clearance: Array  # robot vs the true obstacles at t
     triggered: Array
-    replanned: Array  # a new optimised plan was adopted
-    fallback: Array  # the fallback stop was adopted
+    # a new optimised plan (replanned) or the fallback stop (fallback) was decided at this frame;
+    # it becomes active ``Config.replan_latency_frames`` frames later (``adopted`` marks that frame)
+    replanned: Array
+    fallback: Array
     feasible_found: Array
     chosen_x: Array  # (D,)
     chosen_F: Array  # (3,)
@@ -50,6 +52,9 @@ class Frame(NamedTuple):
     # the robot stops (the fallback stop; docs/design.md, "The real-time loop")
     unsafe: Array
     gated: Array  # (O,) bool: this frame's measurement was rejected by the KF's innovation gate
+    # () bool: a new plan became active at this frame (the decision of ``replan_latency_frames``
+    # frames before; with latency 0 the frame's own re-plan or fallback)
+    adopted: Array
 
 
 @jax.tree_util.register_dataclass
