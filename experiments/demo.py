@@ -177,6 +177,7 @@ def _summary(args, trace, timing, report, dense, first, before, after) -> dict:
         "frame_rate_hz": trace.frame_rate,
         "replan_latency_frames": args.latency_frames,
         "compile_s": timing["compile_s"],
+        "step_traced_from_disk": timing["traced_from_disk"],
         "wall_s": None,
         "validation": report.to_dict(),
         "meta": provenance.metadata({k: v for k, v in vars(args).items() if not k.startswith("_")},
@@ -242,7 +243,8 @@ def _print_report(args, summary, report, timing, first) -> None:
     lat = summary["latency_ms"]
     print(f"  achieved frame time: median {lat['median']:.2f} ms, p95 {lat['p95']:.1f} ms, max {lat['max']:.1f} ms "
           f"({lat['frames_over_period']}/{len(timing['latency_s'])} frames over the {1000 / summary['frame_rate_hz']:.1f} ms "
-          f"camera period); compile {timing['compile_s']:.1f} s (apart)")
+          f"camera period); compile {timing['compile_s']:.1f} s (apart"
+          + ("; traced step loaded from the cache)" if timing["traced_from_disk"] else ")"))
     print(f"  re-plans over their latency budget ({args.latency_frames} frame(s) = {lat['budget_ms']:.1f} ms):"
           f" {lat['overruns']}/{lat['decisions']}")
     print(f"  wrote {out}/summary.json, trajectory.npz" + ("" if args.no_figures else ", fig5.png, fig8.png")

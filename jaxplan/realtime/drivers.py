@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplan import planner
+from jaxplan import _exported, planner
 from jaxplan._checks import bad_value, is_concrete
 from jaxplan.prediction.camera import Camera, _check_key
 from jaxplan.realtime.config import Config
@@ -175,7 +175,9 @@ def _start(loop: Loop, key, scenario: Scenario):
 
 
 _start_jit = jax.jit(_start)
-_step_jit = jax.jit(lambda loop, state, inputs: loop.step(state, inputs))
+def _step(loop: Loop, state, inputs):
+    return loop.step(state, inputs)
+
 
 
 def run_timed(key, scenario: Scenario, config: Config | None = None, *, robot: Robot | None = None,
@@ -183,13 +185,16 @@ def run_timed(key, scenario: Scenario, config: Config | None = None, *, robot: R
     """:func:`run` frame by frame from Python, timing every frame (the real-time latency).
 
     The same ``loop.step`` as :func:`run`, compiled once (the compile is timed apart) and
-    called once per frame.
+    called once per frame. With the persistent compilation cache on (every ``jaxplan`` command
+    turns it on), the traced step is kept on disk as well (``jaxplan/_exported.py``), so a
+    second process skips both tracing and compiling.
 
     Args:
         progress: optional callable ``progress(k, num_frames)`` (e.g. to draw a progress bar).
 
     Returns:
-        ``(trace, timing)`` with ``timing = {"compile_s", "latency_s" (F,)}``.
+        ``(trace, timing)`` with ``timing = {"compile_s", "latency_s" (F,), "traced_from_disk"}``
+        (the last: the traced step was loaded from the cache).
 
     Raises:
         ValueError: as :func:`run`, or a ``progress`` that is not callable.
@@ -202,7 +207,8 @@ def run_timed(key, scenario: Scenario, config: Config | None = None, *, robot: R
     state, inputs = _start_jit(loop, key, scenario)
     first = jax.tree_util.tree_map(lambda x: x[0], inputs)
     t0 = time.perf_counter()
-    compiled = _step_jit.lower(loop, state, first).compile()
+    # with the CLI's compilation cache on, a later process loads the traced step too
+    compiled, loaded = _exported.compiled(_step, loop, state, first, name="loop_step")
     compile_s = time.perf_counter() - t0
     frames, lat = [], []
     for k in range(num_frames):
@@ -216,7 +222,7 @@ def run_timed(key, scenario: Scenario, config: Config | None = None, *, robot: R
             progress(k + 1, num_frames)
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *frames)
     trace = Trace(frames=stacked, latency_s=jnp.asarray(lat), frame_rate=loop.config.frame_rate)
-    return trace, {"compile_s": compile_s, "latency_s": np.asarray(lat)}
+    return trace, {"compile_s": compile_s, "latency_s": np.asarray(lat), "traced_from_disk": loaded}
 
 
 def problem_at(trace: Trace, scenario: Scenario, config: Config, frame: int, *,
