@@ -95,3 +95,15 @@ def test_latency_and_mean_std():
     assert (m, s, n) == (3.0, pytest.approx(np.sqrt(2.0)), 2)
     assert metrics.mean_std([5.0]) == (5.0, 0.0, 1)
     assert metrics.max_abs_per_joint(q=np.array([[1.0, -3.0], [-2.0, 1.0]])) == {"q": [2.0, 3.0]}
+
+
+def test_latency_budget_counts_overruns_and_slow_frames():
+    """Counted by hand: deciding frames slower than the budget, frames slower than the period."""
+    lat_s = np.array([0.001, 0.040, 0.020, 0.120, 0.034])
+    decided = np.array([False, True, True, True, False])
+    lat = metrics.latency_ms(lat_s, decided, budget_s=1 / 30, frame_period_s=1 / 30)
+    assert lat["decisions"] == 3 and lat["overruns"] == 2  # 40 ms and 120 ms > 33.3 ms; 20 ms is in budget
+    assert lat["frames_over_period"] == 3  # 40, 120 and 34 ms
+    assert lat["budget_ms"] == pytest.approx(1000 / 30)
+    lat = metrics.latency_ms(lat_s, decided, budget_s=0.0)  # latency 0: every decision overruns
+    assert lat["overruns"] == 3 and "frames_over_period" not in lat
