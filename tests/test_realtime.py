@@ -164,6 +164,10 @@ def test_splices_are_continuous_in_q_qd_qdd(crossing):
         b = trajectory.sample(new, jnp.asarray([t - f.plan_t0[k]]))
         for x, y in zip(a[:3], b[:3]):
             np.testing.assert_allclose(np.asarray(y), np.asarray(x), atol=1e-9)
+        # the recorded state of an adopting frame is the robot's, moving (not "before the new
+        # plan", which would read as at rest)
+        for x, y in zip(a[:3], (f.q[k], f.qd[k], f.qdd[k])):
+            np.testing.assert_allclose(np.asarray(y), np.asarray(x)[0], atol=1e-9)
     # the dense executed motion is continuous too (no jump between consecutive 1 kHz samples)
     t, q, qd, qdd, _ = trace.executed(1000.0)
     assert np.abs(np.diff(q, axis=0)).max() < 5e-3
@@ -173,6 +177,7 @@ def test_splices_are_continuous_in_q_qd_qdd(crossing):
     k = np.round(np.asarray(f.t) * 300).astype(int)
     np.testing.assert_allclose(t300[k], np.asarray(f.t), atol=1e-12)
     np.testing.assert_allclose(q300[k], np.asarray(f.q), atol=1e-9)
+    np.testing.assert_allclose(trace.executed(300.0)[2][k], np.asarray(f.qd), atol=1e-9)
 
 
 def test_replanning_is_triggered_by_the_prediction(crossing, far):

@@ -49,8 +49,12 @@ def _adopt(state: LoopState, t, frame_rate):
 
 
 def _advance(state: LoopState, t):
-    """1. The robot's state (q, qd, qdd) at ``t`` on the active plan."""
-    q, qd, qdd, _ = (x[0] for x in tr.sample(state.plan, (t - state.plan_t0)[None]))
+    """1. The robot's state (q, qd, qdd) at ``t`` on the active plan.
+
+    The active plan never starts after ``t`` (:func:`_adopt` adopts a plan at its start), so the
+    offset is clamped at 0: a start time that differs from ``t`` by a rounding error must not
+    read as "before the plan" (which :func:`jaxplan.trajectory.sample` holds at rest)."""
+    q, qd, qdd, _ = (x[0] for x in tr.sample(state.plan, jnp.maximum(t - state.plan_t0, 0.0)[None]))
     return q, qd, qdd
 
 

@@ -169,15 +169,18 @@ class Loop(NamedTuple):
                               mask=f.forecast_mask)
         return self.problem(scenario, q, qd, qdd, fc)
 
-    def _adoption_problem(self, state: LoopState, t, fc: planner.Forecast):
+    def _adoption_problem(self, state: LoopState, frame, fc: planner.Forecast):
         """The re-planning problem from where the robot will be when its result is adopted,
-        ``replan_latency_frames`` frames after ``t`` on the active plan, with the forecast
-        shifted to that time. Returns ``(problem, t_adopt)``."""
+        ``replan_latency_frames`` frames after ``frame`` on the active plan, with the forecast
+        shifted to that time. Returns ``(problem, t_adopt)``; ``t_adopt`` is computed from the
+        frame index as every frame's time is, so the adopting frame finds its plan starting
+        exactly then."""
         cfg, dtype = self.config, self.robot.dtype
         delay = cfg.replan_latency_frames / cfg.frame_rate
-        q, qd, qdd = _advance(state, t + delay)
+        t_adopt = (frame + cfg.replan_latency_frames).astype(dtype) / cfg.frame_rate
+        q, qd, qdd = _advance(state, t_adopt)
         fc = dataclasses.replace(fc, times=self.lead_times() - jnp.asarray(delay, dtype))
-        return self.problem(state.scenario, q, qd, qdd, fc), t + delay
+        return self.problem(state.scenario, q, qd, qdd, fc), t_adopt
 
     def step(self, state: LoopState, inputs: FrameInputs) -> tuple[LoopState, Frame]:
         """One camera frame: advance, sense and filter, forecast, check, decide (re-plan or keep).
@@ -201,7 +204,7 @@ class Loop(NamedTuple):
         bad = bad | (scenario.obstacle_mask & ~jnp.all(jnp.isfinite(p_true), axis=-1))
         unsafe = jnp.any(bad)
         pred, at_goal, triggered = _check_plan(self, state, t, q, fc, lead, unsafe)
-        problem, t_adopt = self._adoption_problem(state, t, fc)
+        problem, t_adopt = self._adoption_problem(state, inputs.frame, fc)
         # a stop in progress is kept; one re-plan at a time (an unsafe frame stops at once)
         do = triggered & ~at_goal & ~(unsafe & state.fallback) & (~state.pending | unsafe)
         d = _decide(self, state, inputs.key, t_adopt, problem, do, unsafe, (t, q, qd, qdd))

@@ -109,7 +109,8 @@ def resample(coeffs, durations, t0, t, frame_rate):
 
     def one(ki, ti):
         plan = tr.Plan(coeffs=coeffs[ki], durations=durations[ki])
-        q, qd, qdd, qddd = tr.sample(plan, (ti - t0[ki])[None])
+        # a frame's plan starts at its frame time (up to rounding): never "before" it
+        q, qd, qdd, qddd = tr.sample(plan, jnp.maximum(ti - t0[ki], 0.0)[None])
         return q[0], qd[0], qdd[0], qddd[0]
 
     return jax.vmap(one)(k, t)
