@@ -39,7 +39,7 @@ jitted runner of either mode. Per-frame wall-clock latency cannot be measured in
 
 Public names (a contract): make_loop, Loop, LoopState, FrameInputs; run, run_batch, run_timed,
 batch_fn, BATCH_MODES, problem_at; Config, PREDICTIONS, OPTIMIZERS (an alias of
-``jaxplan.moo.OPTIMIZERS``); Frame, Trace; choose, stop_plan, fallback_plan, seed_candidates,
+``jaxplan.moo.OPTIMIZERS``); Frame, Trace; choose, stop_plan, fallback_plan, fallback_score, seed_candidates,
 SEED_DIRECTIONS, forecast_clearance, initial_plan, template_problem (``choose`` is
 :func:`jaxplan.planner.choose`, re-exported).
 """
@@ -50,6 +50,7 @@ from jaxplan.realtime.trace import Frame, Trace
 from jaxplan.realtime.policy import (
     SEED_DIRECTIONS,
     fallback_plan,
+    fallback_score,
     forecast_clearance,
     initial_plan,
     seed_candidates,
@@ -62,6 +63,6 @@ __all__ = [
     "make_loop", "Loop", "LoopState", "FrameInputs",
     "run", "run_batch", "run_timed", "batch_fn", "BATCH_MODES", "problem_at",
     "Config", "PREDICTIONS", "OPTIMIZERS", "Frame", "Trace",
-    "choose", "stop_plan", "fallback_plan", "seed_candidates", "SEED_DIRECTIONS", "forecast_clearance",
+    "choose", "stop_plan", "fallback_plan", "fallback_score", "seed_candidates", "SEED_DIRECTIONS", "forecast_clearance",
     "initial_plan", "template_problem",
 ]

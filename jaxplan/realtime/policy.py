@@ -16,6 +16,11 @@ from jaxplan.robot import NUM_JOINTS, Robot
 Array = jax.Array
 
 _NEAR = 0.02  # m: length scale of the fallback's closeness penalty
+_SOON = 0.5  # s: the fallback's weight on a lead time t is exp(-t / _SOON)
+_GUARD = 0.10  # m: under this obstacle clearance the robot's own closing speed is penalised
+_CLOSING = 0.01  # m/s: a closing speed that weighs as much as touching at one lead time
+_RATE_DT = 1.0 / 60.0  # s: step of the robot-only closing speed
+_DEEP = -0.1  # m: clearances are clipped here in the fallback's score
 
 #: detour directions of :func:`seed_candidates` (normalised there)
 SEED_DIRECTIONS = (
@@ -85,18 +90,55 @@ def forecast_clearance(problem: planner.ReplanProblem, q, t) -> Array:
     return jnp.minimum(obs, self_c - problem.params.self_margin)
 
 
+def _unit(g: Array) -> Array:
+    g = jnp.where(jnp.all(jnp.isfinite(g)), g, 0.0)
+    return g / jnp.maximum(jnp.linalg.norm(g), 1e-9)
+
+
+def fallback_score(problem: planner.ReplanProblem, plan: tr.Plan, offset=0.0) -> tuple[Array, Array]:
+    """How bad a fallback plan is against the forecast: ``(score, smallest clearance (m))``.
+
+    At the forecast's lead times ``t`` (the plan sampled at ``offset + t`` s from its start:
+    ``offset`` > 0 scores what is left of a plan that started earlier), with ``c(t)`` the clearance
+    (:func:`forecast_clearance`) and ``w(t) = exp(-max(t, 0) / 0.5 s)`` (what comes soon counts
+    most: the forecast is least sure of what comes late):
+
+    ``score = sum_t w(t) [exp(-c(t) / 2 cm) + closing(t) / (1 cm/s)]``
+
+    where ``closing(t)`` is the robot's *own* closing speed on the obstacles (m/s, the obstacle
+    held where it is at ``t``, the plan moved on by 1/60 s) wherever the obstacle clearance is
+    under 10 cm. The first term is a smooth leximin of the clearance; the second is what
+    ISO/TS 15066 speed and separation monitoring forbids -- the robot moving *toward* a person
+    close to it -- so that a robot that must stop near an obstacle prefers to stop or back off
+    rather than brake into it.
+    """
+    lead = problem.forecast.times
+    q_now = tr.sample(plan, offset + lead)[0]
+    q_next = tr.sample(plan, offset + lead + _RATE_DT)[0]
+    c = forecast_clearance(problem, q_now, lead)
+    # clipped at -10 cm (deep contact): exp(5) keeps the later lead times' differences visible in
+    # float32 beside a first lead time in contact, which every candidate shares
+    c = jnp.where(jnp.isnan(c), _DEEP, jnp.clip(c, _DEEP, 1.0))
+    obs_now = planner.clearance_at(problem, q_now, lead)[0]
+    obs_next = planner.clearance_at(problem, q_next, lead)[0]
+    rate = jnp.where(jnp.isfinite(obs_now) & jnp.isfinite(obs_next), (obs_next - obs_now) / _RATE_DT, 0.0)
+    closing = jnp.where(obs_now < _GUARD, jnp.maximum(-rate, 0.0), 0.0)
+    w = jnp.exp(-jnp.maximum(lead, 0.0) / _SOON)
+    return jnp.sum(w * (jnp.exp(-c / _NEAR) + closing / _CLOSING)), jnp.min(c)
+
+
 def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale=1.0,
                   steps=(0.0, 0.1, 0.2, 0.35)) -> tuple[tr.Plan, Array]:
     """The safe fallback when the optimiser found nothing feasible: stop, backing away if that helps.
 
     Candidates are :func:`stop_plan` (decelerate to rest within the limits) with the rest point
-    moved by ``step`` rad (each of ``steps``) along the gradient of the stopped configuration's
-    worst forecast clearance -- i.e. away from where the obstacle is predicted to be. Each is
-    checked against the forecast on its grid of lead times and scored by the closeness penalty
-    ``sum_t exp(-clearance(t) / 2 cm)`` (a smooth leximin: the first lead times are the same for
-    every candidate, so the smallest clearance alone often ties); the least penalised wins (a
-    plain stop on ties). A plain stop is what the paper's strategy implies; an obstacle that comes
-    *to* a stopped robot (a reaching hand) needs the robot to make room.
+    moved by ``step`` rad (each of ``steps``) along one of two directions: the gradient of the
+    stopped configuration's worst forecast clearance (away from where the obstacle is predicted
+    to be) and the gradient of the current configuration's clearance at the plan's start (away
+    from where it is now). Each is scored by :func:`fallback_score` (closeness to the forecast,
+    soon weighing most, and the robot's own closing speed near an obstacle); the least scored
+    wins (a plain stop on ties). A plain stop is what the paper's strategy implies; an obstacle
+    that comes *to* a stopped robot (a reaching hand) needs the robot to make room.
 
     Returns:
         ``(plan, smallest predicted clearance of the chosen candidate (m))``.
@@ -110,18 +152,21 @@ def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale
     def worst(qq):
         return jnp.min(forecast_clearance(problem, jnp.broadcast_to(qq, (lead.shape[0], NUM_JOINTS)), lead))
 
-    g = jax.grad(worst)(q_rest)
-    g = jnp.where(jnp.all(jnp.isfinite(g)), g, 0.0)
-    g = g / jnp.maximum(jnp.linalg.norm(g), 1e-9)
+    def now(qq):
+        return forecast_clearance(problem, qq[None], jnp.zeros((1,), q.dtype))[0]
 
-    def cand(step):
-        plan = stop_plan(robot, q, qd, qdd, num_segments, limit_scale, offset=step * g)
-        c = forecast_clearance(problem, tr.sample(plan, lead)[0], lead)
-        c = jnp.where(jnp.isnan(c), -1.0, jnp.clip(c, -1.0, 1.0))
-        return plan, jnp.min(c), jnp.sum(jnp.exp(-c / _NEAR))
+    dirs = jnp.stack([_unit(jax.grad(worst)(q_rest)), _unit(jax.grad(now)(q))])
+    moves = jnp.asarray([s for s in steps if s > 0], q.dtype)
+    offsets = jnp.concatenate([jnp.zeros((1, NUM_JOINTS), q.dtype),
+                               (moves[None, :, None] * dirs[:, None, :]).reshape(-1, NUM_JOINTS)])
 
-    plans, clear, penalty = jax.vmap(cand)(jnp.asarray(steps, q.dtype))
-    i = jnp.argmin(penalty)
+    def cand(offset):
+        plan = stop_plan(robot, q, qd, qdd, num_segments, limit_scale, offset=offset)
+        score, clear = fallback_score(problem, plan)
+        return plan, clear, score
+
+    plans, clear, score = jax.vmap(cand)(offsets)
+    i = jnp.argmin(jnp.where(jnp.isnan(score), jnp.inf, score))
     return jax.tree_util.tree_map(lambda x: x[i], plans), clear[i]
 
 

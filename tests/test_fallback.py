@@ -1,0 +1,74 @@
+"""The fallback's candidate score (:func:`jaxplan.realtime.fallback_score`) against its formula
+evaluated with the envelope's own clearance functions, and what it prefers."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxplan
+from jaxplan import envelope, realtime, scenarios, trajectory
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return jaxplan.irb120()
+
+
+def _problem(robot, qd0, rise=0.05):
+    """The example problem's start, moving with ``qd0``, and a 5 cm sphere under the tool that
+    rises ``rise`` m/s over a 1 s forecast of 7 lead times."""
+    problem = scenarios.example_problem(robot)
+    tool = np.asarray(jaxplan.kinematics.fk_positions(robot, problem.q0))[6]
+    times = np.linspace(0.0, 1.0, 7)
+    path = tool + [0.0, 0.0, -0.12] + np.outer(times, [0.0, 0.0, rise])
+    fc = jaxplan.planner.make_forecast(times, path[None], [0.05], dtype=robot.dtype)
+    assert not np.asarray(problem.static.mask).any()  # the forecast sphere is the only obstacle
+    return dataclasses.replace(problem, qd0=jnp.asarray(qd0, robot.dtype), forecast=fc), times, path
+
+
+def _reference(robot, problem, plan, offset, times, path):
+    """The score's formula, one lead time at a time, with envelope.clearance / self_clearance."""
+    score, smallest = 0.0, np.inf
+    for t, centre in zip(times, path):
+        obs = envelope.Obstacles(a=jnp.asarray(centre[None]), b=jnp.asarray(centre[None]),
+                                 radius=jnp.asarray([0.05]), mask=jnp.asarray([True]))
+        q = trajectory.sample(plan, jnp.asarray([offset + t]))[0][0]
+        q_next = trajectory.sample(plan, jnp.asarray([offset + t + 1.0 / 60.0]))[0][0]
+        d_obs = float(envelope.clearance(robot, q, obs))
+        d_self = float(envelope.self_clearance(robot, q)) - float(problem.params.self_margin)
+        c = float(np.clip(min(d_obs, d_self), -0.1, 1.0))
+        rate = (float(envelope.clearance(robot, q_next, obs)) - d_obs) * 60.0
+        closing = max(-rate, 0.0) if d_obs < 0.10 else 0.0
+        score += np.exp(-t / 0.5) * (np.exp(-c / 0.02) + closing / 0.01)
+        smallest = min(smallest, c)
+    return score, smallest
+
+
+def test_fallback_score_is_its_formula(robot):
+    problem, times, path = _problem(robot, [0.3, 0.1, -0.1, 0.0, 0.1, 0.0])
+    plan = realtime.stop_plan(robot, problem.q0, problem.qd0, jnp.zeros(6), 3)
+    score_fn = jax.jit(realtime.fallback_score)
+    for offset in (0.0, 0.2):
+        score, clear = score_fn(problem, plan, offset)
+        ref, ref_clear = _reference(robot, problem, plan, offset, times, path)
+        np.testing.assert_allclose(float(score), ref, rtol=1e-9)
+        np.testing.assert_allclose(float(clear), ref_clear, rtol=1e-9, atol=1e-12)
+
+
+def test_fallback_score_penalises_the_robot_closing_on_a_near_obstacle(robot):
+    """Two stops from mirror-image velocities, one driving the arm down toward the sphere under
+    the tool, one up: the closing one scores worse."""
+    problem, times, path = _problem(robot, np.zeros(6), rise=0.0)
+    score_fn = jax.jit(realtime.fallback_score)
+    down = jnp.asarray([0.0, 0.6, 0.4, 0.0, 0.0, 0.0])  # shoulder and elbow forward: the tool drops
+    scores = {}
+    for name, qd in (("toward", down), ("away", -down)):
+        prob = dataclasses.replace(problem, qd0=qd)
+        plan = realtime.stop_plan(robot, prob.q0, qd, jnp.zeros(6), 3)
+        scores[name] = float(score_fn(prob, plan)[0])
+        ref, _ = _reference(robot, prob, plan, 0.0, times, path)
+        np.testing.assert_allclose(scores[name], ref, rtol=1e-9)
+    assert scores["toward"] > scores["away"]
