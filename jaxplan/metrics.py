@@ -128,9 +128,8 @@ def splice_jumps(frames) -> dict[str, float]:
         tk = jnp.asarray([float(np.asarray(f.t)[k])])
         old = tr.Plan(jnp.asarray(f.plan_coeffs[k - 1]), jnp.asarray(f.plan_durations[k - 1]))
         new = tr.Plan(jnp.asarray(f.plan_coeffs[k]), jnp.asarray(f.plan_durations[k]))
-        # the new plan starts at tk (up to rounding): never sample it "before" its start
-        so = tr.sample(old, jnp.maximum(tk - f.plan_t0[k - 1], 0.0))
-        sn = tr.sample(new, jnp.maximum(tk - f.plan_t0[k], 0.0))
+        so = tr.sample(old, tk - f.plan_t0[k - 1])
+        sn = tr.sample(new, tk - f.plan_t0[k])
         for name, a, b in zip(("q", "qd", "qdd"), so, sn):
             out[name] = max(out[name], float(np.max(np.abs(np.asarray(a) - np.asarray(b)))))
     return out

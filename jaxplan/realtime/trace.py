@@ -109,8 +109,11 @@ def resample(coeffs, durations, t0, t, frame_rate):
 
     def one(ki, ti):
         plan = tr.Plan(coeffs=coeffs[ki], durations=durations[ki])
-        # a frame's plan starts at its frame time (up to rounding): never "before" it
-        q, qd, qdd, qddd = tr.sample(plan, jnp.maximum(ti - t0[ki], 0.0)[None])
+        # a frame's plan starts at or before its frame time: a rounding-level negative offset
+        # is its start, not "before the plan" (a real one, a bug, stays visible)
+        d = ti - t0[ki]
+        d = jnp.where(d > -1e-9, jnp.maximum(d, 0.0), d)
+        q, qd, qdd, qddd = tr.sample(plan, d[None])
         return q[0], qd[0], qdd[0], qddd[0]
 
     return jax.vmap(one)(k, t)
