@@ -72,3 +72,24 @@ def test_fallback_score_penalises_the_robot_closing_on_a_near_obstacle(robot):
         ref, _ = _reference(robot, prob, plan, 0.0, times, path)
         np.testing.assert_allclose(scores[name], ref, rtol=1e-9)
     assert scores["toward"] > scores["away"]
+
+
+def test_initial_plan_is_within_table_2_on_random_moves(robot):
+    """The rest-to-rest move through K - 1 vias peaks higher than one quintic (its jerk at t = 0
+    was up to 1.19 x Table 2 on sampled scenarios): the plan is slowed until it is within
+    ``limit_scale`` of every rate limit, checked on a 2 kHz resampling."""
+    from types import SimpleNamespace
+
+    from jaxplan import sim
+
+    batch = scenarios.sample(jax.random.PRNGKey(3), 12, robot=robot)  # random starts and goals
+    config = realtime.Config()
+    make = jax.jit(lambda qs, qg: realtime.initial_plan(robot, SimpleNamespace(q_start=qs, q_goal=qg), config))
+    scale = float(config.replan.limit_scale)
+    for qs, qg in zip(batch.q_start, batch.q_goal):
+        dense = sim.from_plan(make(qs, qg), 2000.0)
+        for x, limit in ((dense.qd, robot.qd_max), (dense.qdd, robot.qdd_max), (dense.qddd, robot.qddd_max)):
+            assert (np.abs(x).max(0) <= scale * np.asarray(limit) * (1 + 2e-3)).all()
+        np.testing.assert_allclose(dense.q[0], np.asarray(qs), atol=1e-12)
+        np.testing.assert_allclose(dense.q[-1], np.asarray(qg), atol=1e-9)
+

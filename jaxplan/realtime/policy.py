@@ -36,7 +36,8 @@ def initial_plan(robot: Robot, scenario, config) -> tr.Plan:
 
     K segments with vias on the straight joint-space line, durations from the limits
     (:func:`jaxplan.trajectory.rest_to_rest_time` over the whole move at ``limit_scale / 2``,
-    split evenly) -- the nominal path the obstacle may cross.
+    split evenly, then the whole plan slowed down where its dense samples exceed
+    ``limit_scale`` times Table 2's rates) -- the nominal path the obstacle may cross.
 
     Args:
         robot: the robot. scenario: a :class:`jaxplan.scenarios.Scenario` (its start and goal).
@@ -48,7 +49,15 @@ def initial_plan(robot: Robot, scenario, config) -> tr.Plan:
     frac = (jnp.arange(1, K) / K).astype(robot.dtype)[:, None]
     vias = qs + frac * (qg - qs)
     z = jnp.zeros_like(qs)
-    return tr.through_vias(qs, z, z, vias, qg, jnp.full((K,), T / K, robot.dtype))
+    durations = jnp.full((K,), T / K, robot.dtype)
+    # split through vias, the move peaks higher than one quintic (its jerk at t = 0 above all):
+    # time-scale it until dense samples are within limit_scale of Table 2 (at rest at both ends,
+    # a uniform scale lambda divides velocity, acceleration and jerk by lambda, lambda^2, lambda^3)
+    _, states = tr.sample_normalised(tr.through_vias(qs, z, z, vias, qg, durations), jnp.linspace(0.0, 1.0, 65))
+    lim = tr.limit_violations(robot, *states, scale=config.replan.limit_scale)
+    lam = jnp.maximum(jnp.maximum(1.0, 1.0 + lim.velocity),
+                      jnp.maximum(jnp.sqrt(1.0 + lim.acceleration), jnp.cbrt(1.0 + lim.jerk)))
+    return tr.through_vias(qs, z, z, vias, qg, durations * lam)
 
 
 def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, offset=None) -> tr.Plan:
