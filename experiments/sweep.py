@@ -88,7 +88,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 #: the numeric loop settings ``--set`` may change (the traced fields of realtime.Config)
-SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap",
+SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap", "fallback_hysteresis",
+            "fallback_velocity_decay",
             "kf_gate", "replan.margin", "replan.k_sigma",
             "replan.limit_scale", "replan.self_margin")
 

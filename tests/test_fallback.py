@@ -93,3 +93,41 @@ def test_initial_plan_is_within_table_2_on_random_moves(robot):
         np.testing.assert_allclose(dense.q[0], np.asarray(qs), atol=1e-12)
         np.testing.assert_allclose(dense.q[-1], np.asarray(qg), atol=1e-9)
 
+
+
+def test_a_turn_back_stop_ends_at_rest_near_its_start(robot):
+    """``carry = 0``: brake and come back to ``q + offset`` (at rest), starting at the state,
+    within Table 2 (2 kHz resampling)."""
+    from jaxplan import sim
+
+    q = jnp.asarray([0.1, 0.3, 0.2, 0.0, 0.5, 0.0])
+    qd = jnp.asarray([0.8, -0.5, 0.3, 0.2, 0.0, 0.5])
+    offset = jnp.asarray([-0.1, 0.05, 0.0, 0.0, 0.1, 0.0])
+    make = jax.jit(realtime.stop_plan, static_argnums=4)
+    plan = make(robot, q, qd, jnp.zeros(6), 3, 1.0, offset, 0.0)
+    s = trajectory.sample(plan, jnp.asarray([0.0, float(plan.duration)]))
+    np.testing.assert_allclose(np.asarray(s[0][0]), q, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(s[1][0]), qd, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(s[0][1]), q + offset, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(s[1][1]), 0.0, atol=1e-12)
+    carried = make(robot, q, qd, jnp.zeros(6), 3, 1.0, offset, 1.0)  # the stop point lies ahead
+    ahead = np.asarray(trajectory.sample(carried, jnp.asarray([float(carried.duration)]))[0][0]) - np.asarray(q)
+    assert float(np.dot(ahead - np.asarray(offset), np.asarray(qd))) > 0.05
+    dense = sim.from_plan(plan, 2000.0)
+    for x, limit in ((dense.qd, robot.qd_max), (dense.qdd, robot.qdd_max), (dense.qddd, robot.qddd_max)):
+        assert (np.abs(x).max(0) <= np.asarray(limit) * (1 + 2e-3)).all()
+
+
+def test_fallback_choice_is_the_least_scored_candidate(robot):
+    """The chosen fallback's score is its :func:`fallback_score`, no worse than the plain stop's
+    or the plain turn back's (both are candidates)."""
+    problem, _, _ = _problem(robot, [0.0, 0.6, 0.4, 0.0, 0.0, 0.0], rise=0.0)  # driving toward the sphere
+    plan, clear, score = jax.jit(realtime.fallback_choice, static_argnums=1)(problem, 3)
+    score_fn = jax.jit(realtime.fallback_score)
+    again, again_clear = score_fn(problem, plan)
+    np.testing.assert_allclose(float(score), float(again), rtol=1e-9)
+    np.testing.assert_allclose(float(clear), float(again_clear), rtol=1e-9, atol=1e-12)
+    z = jnp.zeros(6)
+    for carry in (1.0, 0.0):
+        other = realtime.stop_plan(robot, problem.q0, problem.qd0, z, 3, 1.0, z, carry)
+        assert float(score) <= float(score_fn(problem, other)[0]) * (1 + 1e-9)

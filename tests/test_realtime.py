@@ -153,7 +153,13 @@ def test_splices_are_continuous_in_q_qd_qdd(crossing):
     L = CONFIG.replan_latency_frames
     decided = np.flatnonzero(np.asarray(f.replanned) | np.asarray(f.fallback))
     np.testing.assert_array_equal(changed, decided[decided + L < len(f.t)] + L)
-    np.testing.assert_allclose(np.asarray(f.plan_t0)[changed], np.asarray(f.t)[changed], atol=1e-12)
+    # a fallback kept under Config.fallback_hysteresis is adopted again unchanged; every other
+    # adopted plan starts at its frame
+    t0 = np.asarray(f.plan_t0)
+    kept = np.asarray([k > 0 and t0[k] == t0[k - 1] and np.array_equal(f.plan_coeffs[k], f.plan_coeffs[k - 1])
+                       for k in changed])
+    assert np.asarray(f.fallback)[changed[kept] - L].all()
+    np.testing.assert_allclose(t0[changed[~kept]], np.asarray(f.t)[changed[~kept]], atol=1e-12)
     for k in changed:
         if k == 0:
             continue
@@ -256,8 +262,28 @@ def test_bad_config_raises_value_error(crossing):
         realtime.Config(velocity_decay=-1.0)
     with pytest.raises(ValueError, match="sigma_cap"):
         realtime.Config(sigma_cap=float("nan"))
+    with pytest.raises(ValueError, match="fallback_hysteresis"):
+        realtime.Config(fallback_hysteresis=-1.0)
+    with pytest.raises(ValueError, match="fallback_velocity_decay"):
+        realtime.Config(fallback_velocity_decay=float("nan"))
     with pytest.raises(ValueError, match="frame_rate"):
         realtime.run(jax.random.PRNGKey(0), sc, realtime.Config(frame_rate=15.0))
+
+
+def test_a_fallback_in_progress_is_kept_under_hysteresis(robot, crossing):
+    """With ``fallback_hysteresis`` 0 every fallback frame starts a new stop (the plan's start
+    moves on at the next frame); with an infinite factor a stop in progress is never replaced by
+    another stop (its start stays). Traced: the same compiled run as ``crossing``."""
+    sc, _ = crossing
+    changed = {}
+    for h in (0.0, 1e30):
+        frames = realtime.run(jax.random.PRNGKey(0), sc, dataclasses.replace(CONFIG, fallback_hysteresis=h),
+                              robot=robot).frames
+        fb, t0 = np.asarray(frames.fallback), np.asarray(frames.plan_t0)
+        pairs = [k for k in range(1, len(fb) - 1) if fb[k - 1] and fb[k]]  # a stop active, another fallback
+        assert pairs, "the run must fall back on consecutive frames for the test to mean anything"
+        changed[h] = sum(bool(t0[k + 1] != t0[k]) for k in pairs)
+    assert changed[0.0] > 0 and changed[1e30] == 0
 
 
 def test_fallback_backs_away_from_an_obstacle_predicted_at_the_stop_point(robot):

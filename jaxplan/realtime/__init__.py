@@ -23,9 +23,10 @@ own :class:`FrameInputs`). Per frame ``k`` (time ``t_k = k / frame_rate``):
    warm-started from the previous archive; choose the feasible archive member nearest the ideal
    point (normalised Tchebycheff, equal weights, :func:`jaxplan.planner.choose`); the new plan
    starts at the current state, so q, qd and qdd are continuous at the splice by construction.
-   If nothing feasible was found: the safe fallback (:func:`fallback_plan`: decelerate to rest
-   within the limits, the rest point moved away from the predicted obstacle where that gains
-   clearance), flagged.
+   If nothing feasible was found: the safe fallback (:func:`fallback_choice`: decelerate to rest
+   within the limits, or brake and turn back, the rest point moved away from the obstacle where
+   that scores better against a forecast in which the obstacle keeps its velocity), flagged; a
+   fallback in progress is kept unless a new one scores ``fallback_hysteresis`` times better.
 
 Drivers: :func:`run` is one ``lax.scan`` of ``loop.step``; the re-plan sits in a ``lax.cond``,
 so on one scenario it only runs on the frames that need it. Under ``jax.vmap`` a ``lax.cond``
@@ -39,7 +40,7 @@ jitted runner of either mode. Per-frame wall-clock latency cannot be measured in
 
 Public names (a contract): make_loop, Loop, LoopState, FrameInputs; run, run_batch, run_timed,
 batch_fn, BATCH_MODES, problem_at; Config, PREDICTIONS, OPTIMIZERS (an alias of
-``jaxplan.moo.OPTIMIZERS``); Frame, Trace; choose, stop_plan, fallback_plan, fallback_score, seed_candidates,
+``jaxplan.moo.OPTIMIZERS``); Frame, Trace; choose, stop_plan, fallback_plan, fallback_choice, fallback_score, seed_candidates,
 SEED_DIRECTIONS, forecast_clearance, initial_plan, template_problem (``choose`` is
 :func:`jaxplan.planner.choose`, re-exported).
 """
@@ -49,6 +50,7 @@ from jaxplan.realtime.config import OPTIMIZERS, PREDICTIONS, Config
 from jaxplan.realtime.trace import Frame, Trace
 from jaxplan.realtime.policy import (
     SEED_DIRECTIONS,
+    fallback_choice,
     fallback_plan,
     fallback_score,
     forecast_clearance,
@@ -63,6 +65,6 @@ __all__ = [
     "make_loop", "Loop", "LoopState", "FrameInputs",
     "run", "run_batch", "run_timed", "batch_fn", "BATCH_MODES", "problem_at",
     "Config", "PREDICTIONS", "OPTIMIZERS", "Frame", "Trace",
-    "choose", "stop_plan", "fallback_plan", "fallback_score", "seed_candidates", "SEED_DIRECTIONS", "forecast_clearance",
+    "choose", "stop_plan", "fallback_plan", "fallback_choice", "fallback_score", "seed_candidates", "SEED_DIRECTIONS", "forecast_clearance",
     "initial_plan", "template_problem",
 ]

@@ -31,7 +31,8 @@ _STATIC_POSITIVE = (("frame_rate", "Hz"), ("horizon", "s"), ("t_min", "s"), ("t_
 #: the traced numbers of :class:`Config`: (field, lower bound 0 open, unit)
 _TRACED_RULES = (("trigger_margin", False, "m"), ("jerk_std", True, "m s^-2.5"),
                  ("velocity_decay", False, "1/s"), ("accel_decay", False, "1/s"),
-                 ("sigma_cap", False, "m"))
+                 ("sigma_cap", False, "m"), ("fallback_hysteresis", False, "factor"),
+                 ("fallback_velocity_decay", False, "1/s"))
 
 
 def _default_replan() -> planner.ReplanParams:
@@ -42,7 +43,8 @@ def _default_replan() -> planner.ReplanParams:
 @dataclasses.dataclass(frozen=True)
 class Config:
     """Settings of the loop. Traced (sweepable without a new compile): ``replan``,
-    ``trigger_margin``, ``jerk_std``, ``velocity_decay``, ``accel_decay``, ``sigma_cap``, ``opt``.
+    ``trigger_margin``, ``jerk_std``, ``velocity_decay``, ``accel_decay``, ``sigma_cap``,
+    ``fallback_hysteresis``, ``fallback_velocity_decay``, ``opt``.
     Static: everything that sets a shape or picks code, and the model constants ``meas_std`` and
     ``t_max``.
 
@@ -57,6 +59,13 @@ class Config:
             constant-acceleration forecast's sigma grows like t^2 (and t^3 from the jerk noise),
             so seconds ahead it would inflate a hand-sized obstacle to metres and make every plan
             infeasible; the cap bounds the inflation to ``k_sigma * sigma_cap``.
+        fallback_hysteresis: a fallback in progress is kept while what is left of it scores at
+            most this factor times the best new fallback candidate
+            (:func:`jaxplan.realtime.fallback_score`); 0 = a new fallback every frame.
+        fallback_velocity_decay: the velocity decay (1/s) of the forecast the fallback is chosen
+            against (default 0: the obstacle keeps its velocity, as ISO/TS 15066 speed and
+            separation monitoring assumes of a person; the optimiser's plans keep
+            ``velocity_decay``).
         opt: the optimiser's ``Params`` (default: the module's defaults).
         optimizer: a name of :data:`jaxplan.moo.OPTIMIZERS` ("r2smmopso", "mmopso", ...).
         prediction: "kf" (Kalman forecast) or "static" (obstacle held at its last measurement).
@@ -110,6 +119,8 @@ class Config:
     velocity_decay: Any = 2.0
     accel_decay: Any = 2.0
     sigma_cap: Any = 0.02
+    fallback_hysteresis: Any = 1.25
+    fallback_velocity_decay: Any = 0.0
     opt: Any = None
     optimizer: str = static_field("r2smmopso")
     prediction: str = static_field("kf")

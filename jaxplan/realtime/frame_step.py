@@ -7,6 +7,7 @@ latency budget has run out becomes active), :func:`_advance`, :func:`_sense`, :f
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -16,7 +17,7 @@ import jax.numpy as jnp
 from jaxplan import envelope, moo, planner
 from jaxplan import trajectory as tr
 from jaxplan.prediction import kalman
-from jaxplan.realtime.policy import fallback_plan, seed_candidates, stop_plan
+from jaxplan.realtime.policy import fallback_choice, fallback_score, seed_candidates, stop_plan
 
 if TYPE_CHECKING:  # annotations only (loop imports this module)
     from jaxplan.realtime.loop import FrameInputs, Loop, LoopState
@@ -84,17 +85,24 @@ def _forecast(loop: Loop, tracks: kalman.TrackState, last_z, scenario: Scenario,
     track whose state, covariance or forecast is non-finite, is ``bad``: masked out of the
     forecast as well (radius 0 there), and the frame becomes unsafe (:meth:`Loop.step`).
 
+    The fallback's forecast is the same tracks extrapolated with ``fallback_velocity_decay``
+    (default 0: the obstacle keeps its velocity, as speed and separation monitoring assumes
+    of a person): the fallback is chosen against an obstacle that does not stop.
+
     Returns:
-        ``(forecast, estimate (O, 3), bad (O,))``.
+        ``(forecast, fallback forecast, estimate (O, 3), bad (O,))``.
     """
     cfg, dtype = loop.config, loop.robot.dtype
     O, started = scenario.num_obstacles, tracks.started
     if cfg.prediction == "kf":
         x = jnp.where(started[:, None], tracks.x, 0.0)
         P = jnp.where(started[:, None, None], tracks.P, jnp.eye(9, dtype=dtype))
-        means, covs = jax.vmap(lambda xi, Pi: kalman.damped_forecast(
-            cfg.jerk_std, xi, Pi, lead, velocity_decay=cfg.velocity_decay,
-            accel_decay=cfg.accel_decay))(x, P)
+        def extrapolate(decay):
+            return jax.vmap(lambda xi, Pi: kalman.damped_forecast(
+                cfg.jerk_std, xi, Pi, lead, velocity_decay=decay, accel_decay=cfg.accel_decay))(x, P)
+
+        means, covs = extrapolate(cfg.velocity_decay)
+        fb_means, _ = extrapolate(cfg.fallback_velocity_decay)
         sigma = jnp.minimum(kalman.position_sigma(covs), cfg.sigma_cap)
         estimate = x[:, :3]
         broken = ~(jnp.all(jnp.isfinite(x), axis=-1) & jnp.all(jnp.isfinite(P), axis=(-2, -1)))
@@ -103,15 +111,18 @@ def _forecast(loop: Loop, tracks: kalman.TrackState, last_z, scenario: Scenario,
         sigma = jnp.zeros((O, cfg.horizon_points), dtype)
         estimate = last_z
         broken = jnp.zeros((O,), bool)
+        fb_means = means
     radius = scenario.obstacle_radius.astype(dtype)
     finite = jnp.all(jnp.isfinite(means), axis=(-2, -1)) & jnp.all(jnp.isfinite(sigma), axis=-1)
     bad = scenario.obstacle_mask & (~jnp.isfinite(radius) | (started & (broken | ~finite)))
     ok = started & scenario.obstacle_mask & finite & ~bad
+    ok_fb = ok & jnp.all(jnp.isfinite(fb_means), axis=(-2, -1))
     means = jnp.where(ok[:, None, None], means, 0.0)
     sigma = jnp.where(ok[:, None], sigma, 0.0)
     fc = planner.Forecast(times=lead, means=means, sigma=sigma,
                           radius=jnp.where(jnp.isfinite(radius), radius, 0.0), mask=ok)
-    return fc, estimate, bad
+    fb_means = jnp.where(ok_fb[:, None, None], fb_means, 0.0)
+    return fc, dataclasses.replace(fc, means=fb_means, mask=ok_fb), estimate, bad
 
 
 def _check_plan(loop: Loop, state: LoopState, t, q, fc: planner.Forecast, lead, unsafe):
@@ -156,17 +167,18 @@ def _commit(cfg, state: LoopState, d: _Decision, do, unsafe, adopted, **fields):
         pending_fallback=_pick(later, d.fallback, state.pending_fallback), **fields), adopted | now
 
 
-def _decide(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, do, unsafe, now) -> _Decision:
+def _decide(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, fb_problem, do, unsafe,
+            now) -> _Decision:
     """6. Re-plan where ``do`` (only the frames that need it pay), else keep; on an ``unsafe``
     frame a plain stop from ``now = (t_now, q, qd, qdd)``, the state at this frame (a
     ``lax.switch``: keep, re-plan, stop)."""
     branch = jnp.where(do, jnp.where(unsafe, 2, 1), 0)
     return jax.lax.switch(branch, [functools.partial(_keep, loop, state, problem.num_vars),
-                                   functools.partial(_replan, loop, state, key, t, problem),
+                                   functools.partial(_replan, loop, state, key, t, problem, fb_problem),
                                    functools.partial(_unsafe_stop, loop, state, problem.num_vars, now)], None)
 
 
-def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, _) -> _Decision:
+def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, fb_problem, _) -> _Decision:
     """Optimise from the problem's start state (seeds and the warm-start archive), choose the
     feasible member nearest the ideal point (:func:`jaxplan.planner.choose`); nothing feasible:
     the fallback stop (:func:`jaxplan.realtime.fallback_plan`). The plan starts at ``t``."""
@@ -185,13 +197,19 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
     i, feasible = planner.choose(F, opt_state.archive.violation, valid)
     x = X[i]
     new_plan = planner.decode(problem, x)
-    stop, _ = fallback_plan(problem, cfg.num_segments, cfg.replan.limit_scale, steps=cfg.evasion_steps)
+    stop, _, stop_score = fallback_choice(fb_problem, cfg.num_segments, cfg.replan.limit_scale,
+                                          steps=cfg.evasion_steps)
+    # a fallback in progress is kept unless a new candidate beats what is left of it by the
+    # hysteresis factor: replaced every frame, a stop never gets past its first frame
+    old_score, _ = fallback_score(fb_problem, state.plan, offset=t - state.plan_t0)
+    keep_old = ~feasible & state.fallback & (old_score <= cfg.fallback_hysteresis * stop_score)
+    stop = _pick(keep_old, state.plan, stop)
     plan = jax.tree_util.tree_map(lambda a, b: jnp.where(feasible, a, b), new_plan, stop)
     # warm start: keep the previous archive if this one found nothing usable
     keep_new = jnp.any(valid)
     archive_x = jnp.where(keep_new, X, state.archive_x)
     archive_valid = jnp.where(keep_new, valid, state.archive_valid)
-    return _Decision(plan=plan, plan_t0=t, archive_x=archive_x, archive_valid=archive_valid,
+    return _Decision(plan=plan, plan_t0=jnp.where(keep_old, state.plan_t0, t), archive_x=archive_x, archive_valid=archive_valid,
                      feasible=feasible, x=x, F=F[i], evaluations=opt_trace.evaluations[-1].astype(jnp.int32),
                      fallback=~feasible)
 

@@ -198,7 +198,7 @@ class Loop(NamedTuple):
         state, adopted = _adopt(state, t, cfg.frame_rate)
         q, qd, qdd = _advance(state, t)
         tracks, last_z, gated = _sense(self, state, inputs)
-        fc, estimate, bad = _forecast(self, tracks, last_z, scenario, lead)
+        fc, fc_fallback, estimate, bad = _forecast(self, tracks, last_z, scenario, lead)
         p_true, _ = obstacle_state(scenario, t)
         # the simulated world itself has no place for an obstacle: unsafe, never "absent"
         bad = bad | (scenario.obstacle_mask & ~jnp.all(jnp.isfinite(p_true), axis=-1))
@@ -207,7 +207,9 @@ class Loop(NamedTuple):
         problem, t_adopt = self._adoption_problem(state, inputs.frame, fc)
         # a stop in progress is kept; one re-plan at a time (an unsafe frame stops at once)
         do = triggered & ~at_goal & ~(unsafe & state.fallback) & (~state.pending | unsafe)
-        d = _decide(self, state, inputs.key, t_adopt, problem, do, unsafe, (t, q, qd, qdd))
+        fb_problem = dataclasses.replace(problem, forecast=dataclasses.replace(
+            problem.forecast, means=fc_fallback.means, mask=fc_fallback.mask))
+        d = _decide(self, state, inputs.key, t_adopt, problem, fb_problem, do, unsafe, (t, q, qd, qdd))
         replanned, fell_back = do & d.feasible, do & ~d.feasible
         true_obs = envelope.Obstacles(a=p_true, b=p_true, radius=scenario.obstacle_radius,
                                       mask=scenario.obstacle_mask)

@@ -60,11 +60,13 @@ def initial_plan(robot: Robot, scenario, config) -> tr.Plan:
     return tr.through_vias(qs, z, z, vias, qg, durations * lam)
 
 
-def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, offset=None) -> tr.Plan:
+def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, offset=None,
+              carry=1.0) -> tr.Plan:
     """The safe fallback: decelerate from (q, qd, qdd) to rest, within the limits where possible.
 
-    One quintic to rest at ``q + qd T / 2 + qdd T^2 / 12 + offset`` (the stop point of a smooth
-    deceleration, moved by ``offset`` rad, default 0) with the shortest T among 0.1 .. 3 s whose
+    One quintic to rest at ``q + carry (qd T / 2 + qdd T^2 / 12) + offset`` (``carry`` = 1: the
+    stop point of a smooth deceleration; 0: brake and come back to ``q``; moved by ``offset``
+    rad, default 0) with the shortest T among 0.1 .. 3 s whose
     samples respect the rate limits, followed by ``num_segments - 1`` hold segments (to keep the
     plan's static shape).
     """
@@ -72,7 +74,7 @@ def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, offs
     offset = jnp.zeros_like(q) if offset is None else jnp.asarray(offset, q.dtype)
 
     def cand(T):
-        qf = q + qd * T / 2 + qdd * T * T / 12 + offset
+        qf = q + carry * (qd * T / 2 + qdd * T * T / 12) + offset
         qf = jnp.clip(qf, robot.q_min, robot.q_max)
         c = tr.quintic_coeffs(T, q, qd, qdd, qf, jnp.zeros_like(q), jnp.zeros_like(q))
         s = jnp.linspace(0.0, 1.0, 17).astype(q.dtype) * T
@@ -138,6 +140,17 @@ def fallback_score(problem: planner.ReplanProblem, plan: tr.Plan, offset=0.0) ->
 
 def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale=1.0,
                   steps=(0.0, 0.1, 0.2, 0.35)) -> tuple[tr.Plan, Array]:
+    """The safe fallback when the optimiser found nothing feasible (see :func:`fallback_choice`).
+
+    Returns:
+        ``(plan, smallest predicted clearance of the chosen candidate (m))``.
+    """
+    plan, clear, _ = fallback_choice(problem, num_segments, limit_scale, steps)
+    return plan, clear
+
+
+def fallback_choice(problem: planner.ReplanProblem, num_segments: int, limit_scale=1.0,
+                    steps=(0.0, 0.1, 0.2, 0.35)) -> tuple[tr.Plan, Array, Array]:
     """The safe fallback when the optimiser found nothing feasible: stop, backing away if that helps.
 
     Candidates are :func:`stop_plan` (decelerate to rest within the limits) with the rest point
@@ -150,7 +163,7 @@ def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale
     that comes *to* a stopped robot (a reaching hand) needs the robot to make room.
 
     Returns:
-        ``(plan, smallest predicted clearance of the chosen candidate (m))``.
+        ``(plan, smallest predicted clearance of the chosen candidate (m), its score)``.
     """
     robot = problem.robot
     q, qd, qdd = problem.q0, problem.qd0, problem.qdd0
@@ -169,14 +182,19 @@ def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale
     offsets = jnp.concatenate([jnp.zeros((1, NUM_JOINTS), q.dtype),
                                (moves[None, :, None] * dirs[:, None, :]).reshape(-1, NUM_JOINTS)])
 
-    def cand(offset):
-        plan = stop_plan(robot, q, qd, qdd, num_segments, limit_scale, offset=offset)
+    # each rest point as a stop (carried on along the motion) and as a turn back (near q)
+    carry = jnp.repeat(jnp.asarray([1.0, 0.0], q.dtype), offsets.shape[0])
+    offsets = jnp.concatenate([offsets, offsets])
+
+    def cand(offset, c):
+        plan = stop_plan(robot, q, qd, qdd, num_segments, limit_scale, offset=offset, carry=c)
         score, clear = fallback_score(problem, plan)
         return plan, clear, score
 
-    plans, clear, score = jax.vmap(cand)(offsets)
-    i = jnp.argmin(jnp.where(jnp.isnan(score), jnp.inf, score))
-    return jax.tree_util.tree_map(lambda x: x[i], plans), clear[i]
+    plans, clear, score = jax.vmap(cand)(offsets, carry)
+    score = jnp.where(jnp.isnan(score), jnp.inf, score)
+    i = jnp.argmin(score)
+    return jax.tree_util.tree_map(lambda x: x[i], plans), clear[i], score[i]
 
 
 def _detour_rows(problem: planner.ReplanProblem, line, dirs, limit_scale, lifts, safety) -> list[Array]:
