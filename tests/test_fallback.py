@@ -29,20 +29,31 @@ def _problem(robot, qd0, rise=0.05):
     return dataclasses.replace(problem, qd0=jnp.asarray(qd0, robot.dtype), forecast=fc), times, path
 
 
+CLOSING = 1e-4  # m/s: the score's closing-speed scale
+
+
 def _reference(robot, problem, plan, offset, times, path):
     """The score's formula, one lead time at a time, with envelope.clearance / self_clearance."""
+    def sphere(centre):
+        return envelope.Obstacles(a=jnp.asarray(centre[None]), b=jnp.asarray(centre[None]),
+                                  radius=jnp.asarray([0.05]), mask=jnp.asarray([True]))
+
+    def closing_on(obs, q, q_next):
+        d = float(envelope.clearance(robot, q, obs))
+        rate = (float(envelope.clearance(robot, q_next, obs)) - d) * 60.0
+        return max(-rate, 0.0) if d < 0.10 else 0.0
+
     score, smallest = 0.0, np.inf
     for t, centre in zip(times, path):
-        obs = envelope.Obstacles(a=jnp.asarray(centre[None]), b=jnp.asarray(centre[None]),
-                                 radius=jnp.asarray([0.05]), mask=jnp.asarray([True]))
+        obs = sphere(centre)
         q = trajectory.sample(plan, jnp.asarray([offset + t]))[0][0]
         q_next = trajectory.sample(plan, jnp.asarray([offset + t + 1.0 / 60.0]))[0][0]
         d_obs = float(envelope.clearance(robot, q, obs))
         d_self = float(envelope.self_clearance(robot, q)) - float(problem.params.self_margin)
         c = float(np.clip(min(d_obs, d_self), -0.1, 1.0))
-        rate = (float(envelope.clearance(robot, q_next, obs)) - d_obs) * 60.0
-        closing = max(-rate, 0.0) if d_obs < 0.10 else 0.0
-        score += np.exp(-t / 0.5) * (np.exp(-c / 0.02) + closing / 0.01)
+        # on the sphere where it will be at t, and where it is at t = 0 (times[0])
+        closing = max(closing_on(obs, q, q_next), closing_on(sphere(path[0]), q, q_next))
+        score += np.exp(-t / 0.5) * (np.exp(-c / 0.02) + closing / CLOSING)
         smallest = min(smallest, c)
     return score, smallest
 

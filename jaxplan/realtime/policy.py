@@ -18,7 +18,7 @@ Array = jax.Array
 _NEAR = 0.02  # m: length scale of the fallback's closeness penalty
 _SOON = 0.5  # s: the fallback's weight on a lead time t is exp(-t / _SOON)
 _GUARD = 0.10  # m: under this obstacle clearance the robot's own closing speed is penalised
-_CLOSING = 0.01  # m/s: a closing speed that weighs as much as touching at one lead time
+_CLOSING = 1e-4  # m/s: a closing speed that weighs as much as touching at one lead time (SSM first)
 _RATE_DT = 1.0 / 60.0  # s: step of the robot-only closing speed
 _DEEP = -0.1  # m: clearances are clipped here in the fallback's score
 
@@ -114,14 +114,17 @@ def fallback_score(problem: planner.ReplanProblem, plan: tr.Plan, offset=0.0) ->
     (:func:`forecast_clearance`) and ``w(t) = exp(-max(t, 0) / 0.5 s)`` (what comes soon counts
     most: the forecast is least sure of what comes late):
 
-    ``score = sum_t w(t) [exp(-c(t) / 2 cm) + closing(t) / (1 cm/s)]``
+    ``score = sum_t w(t) [exp(-c(t) / 2 cm) + closing(t) / (0.1 mm/s)]``
 
-    where ``closing(t)`` is the robot's *own* closing speed on the obstacles (m/s, the obstacle
-    held where it is at ``t``, the plan moved on by 1/60 s) wherever the obstacle clearance is
-    under 10 cm. The first term is a smooth leximin of the clearance; the second is what
-    ISO/TS 15066 speed and separation monitoring forbids -- the robot moving *toward* a person
-    close to it -- so that a robot that must stop near an obstacle prefers to stop or back off
-    rather than brake into it.
+    where ``closing(t)`` is the robot's *own* closing speed on the obstacles (m/s, the plan moved
+    on by 1/60 s, the obstacle held still), the larger of the closing on the obstacle where the
+    forecast puts it at ``t`` and on the obstacle where it is at lead time 0, each counted where
+    that obstacle clearance is under 10 cm. The first term is a smooth leximin of the clearance;
+    the second is what ISO/TS 15066 speed and separation monitoring forbids -- the robot moving
+    *toward* a person close to it -- weighted so that it comes first (1 mm/s of closing weighs
+    as much as a forecast 5 cm deep in contact): a robot that must stop near an obstacle
+    prefers to stop or back off rather than brake into it, even where that leaves the forecast
+    closer.
     """
     lead = problem.forecast.times
     q_now = tr.sample(plan, offset + lead)[0]
@@ -130,10 +133,16 @@ def fallback_score(problem: planner.ReplanProblem, plan: tr.Plan, offset=0.0) ->
     # clipped at -10 cm (deep contact): exp(5) keeps the later lead times' differences visible in
     # float32 beside a first lead time in contact, which every candidate shares
     c = jnp.where(jnp.isnan(c), _DEEP, jnp.clip(c, _DEEP, 1.0))
-    obs_now = planner.clearance_at(problem, q_now, lead)[0]
-    obs_next = planner.clearance_at(problem, q_next, lead)[0]
-    rate = jnp.where(jnp.isfinite(obs_now) & jnp.isfinite(obs_next), (obs_next - obs_now) / _RATE_DT, 0.0)
-    closing = jnp.where(obs_now < _GUARD, jnp.maximum(-rate, 0.0), 0.0)
+
+    def closing_on(when):  # the robot's own closing speed on the obstacles where they are at `when`
+        obs_now = planner.clearance_at(problem, q_now, when)[0]
+        obs_next = planner.clearance_at(problem, q_next, when)[0]
+        rate = jnp.where(jnp.isfinite(obs_now) & jnp.isfinite(obs_next), (obs_next - obs_now) / _RATE_DT, 0.0)
+        return jnp.where(obs_now < _GUARD, jnp.maximum(-rate, 0.0), 0.0)
+
+    # on the forecast obstacle, and on the obstacle held where it is at the plan's start (the
+    # forecast may be wrong about where it goes; moving toward where it is is what SSM forbids)
+    closing = jnp.maximum(closing_on(lead), closing_on(jnp.zeros_like(lead)))
     w = jnp.exp(-jnp.maximum(lead, 0.0) / _SOON)
     return jnp.sum(w * (jnp.exp(-c / _NEAR) + closing / _CLOSING)), jnp.min(c)
 
