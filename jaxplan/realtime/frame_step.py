@@ -181,7 +181,9 @@ def _decide(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
 def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, fb_problem, _) -> _Decision:
     """Optimise from the problem's start state (seeds and the warm-start archive), choose the
     feasible member nearest the ideal point (:func:`jaxplan.planner.choose`); nothing feasible:
-    the fallback stop (:func:`jaxplan.realtime.fallback_plan`). The plan starts at ``t``."""
+    the fallback stop (:func:`jaxplan.realtime.fallback_choice`, against ``fb_problem``'s
+    undamped forecast), or the fallback in progress kept under ``Config.fallback_hysteresis``.
+    The plan starts at ``t`` (a kept fallback at its own start)."""
     cfg = loop.config
     mproblem = moo.Problem(fn=_fitness, lower=problem.lower, upper=problem.upper, num_objectives=3,
                            data=problem)
