@@ -81,6 +81,7 @@ def scenario_row(index: int, trace, sc, rep: dict, robot, cfg) -> dict:
         "contacts": rep["contacts"], "cause": rep["cause"],
         "robot_caused_contacts": rep["robot_caused_contacts"],
         "obstacle_caused_contacts": rep["obstacle_caused_contacts"],
+        "robot_caused_onsets": rep["robot_caused_onsets"],
         "max_approach_speed": rep["max_approach_speed"], "first_contact_t": rep["first_contact_t"],
         "min_distance_m": rep["min_distance"], "within_limits": rep["within_limits"],
         "replans": counts["replans"], "fallbacks": counts["fallbacks"],
@@ -118,6 +119,7 @@ def summarise(rows: list[dict], cfg) -> dict:
         "scenarios": len(rows), "frames_per_run": cfg.num_frames, "frame_rate_hz": cfg.frame_rate,
         "contact_runs": _rate(rows, lambda r: r["contacts"] > 0),
         "robot_caused_contact_runs": _rate(rows, lambda r: r["cause"] == "robot"),
+        "robot_caused_onset_runs": _rate(rows, lambda r: r["robot_caused_onsets"] > 0),
         "obstacle_caused_contact_runs": _rate(rows, lambda r: r["cause"] == "obstacle"),
         "contact_runs_not_safe_stop": _rate(
             rows, lambda r: r["contacts"] > 0 and "stopped by the fallback" not in r["reason"]),
@@ -150,7 +152,7 @@ def speed(chunks: list[dict]) -> dict:
 
 COLUMNS = ("index", "obstacles", "nominal_s", "arrived", "arrival_s", "arrival_ratio", "deadline_s",
            "arrived_in_time", "obstacles_leave", "leave_s", "contacts", "cause", "robot_caused_contacts",
-           "obstacle_caused_contacts", "max_approach_speed", "first_contact_t", "min_distance_m",
+           "obstacle_caused_contacts", "robot_caused_onsets", "max_approach_speed", "first_contact_t", "min_distance_m",
            "within_limits", "replans", "fallbacks", "fallback_frames", "triggered_frames",
            "stopped_at_end", "reason")
 
@@ -216,6 +218,7 @@ def _outcome_bars(plt, out: Path, rows: list[dict]) -> None:
 
 _ROWS = (("contact_runs", "runs with a MuJoCo robot-obstacle contact"),
          ("robot_caused_contact_runs", "... robot-caused (the robot closing on the obstacle)"),
+         ("robot_caused_onset_runs", "... ... of which the robot ran into an obstacle (a contact began robot-caused)"),
          ("obstacle_caused_contact_runs", "... obstacle-caused (robot at rest or moving away)"),
          ("contact_runs_not_safe_stop", "contact runs not in a fallback stop at the first contact"),
          ("safe_stop_runs", "runs that used a fallback stop"),
@@ -251,7 +254,8 @@ def print_summary(s: dict) -> None:
         return f"{x['count']}/{x['of']} ({100 * x['rate']:.1f} %, 95 % CI {100 * x['ci95'][0]:.1f}-{100 * x['ci95'][1]:.1f})"
 
     print(f"{s['scenarios']} random scenarios, {s['frames_per_run']} frames each:")
-    for name in ("contact_runs", "robot_caused_contact_runs", "obstacle_caused_contact_runs", "safe_stop_runs",
+    for name in ("contact_runs", "robot_caused_contact_runs", "robot_caused_onset_runs",
+                 "obstacle_caused_contact_runs", "safe_stop_runs",
                  "goal_reached", "goal_reached_where_obstacles_leave", "in_time_where_obstacles_leave",
                  "limit_violation_runs"):
         print(f"  {name.replace('_', ' ')}: {r(name)}")

@@ -91,7 +91,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap", "fallback_hysteresis",
             "fallback_velocity_decay",
             "kf_gate", "replan.margin", "replan.k_sigma",
-            "replan.limit_scale", "replan.self_margin")
+            "replan.limit_scale", "replan.self_margin", "replan.ssm_time")
 
 
 def settings(args) -> dict[str, float]:

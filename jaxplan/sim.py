@@ -59,6 +59,12 @@ class Report:
         max_approach_speed: the largest such robot closing speed over contact samples (m/s;
             0 without contacts).
         first_contact_t: time of the first contact sample (s; NaN without contacts).
+        contact_onsets: contact episodes, per obstacle (a run of consecutive samples in
+            contact with that obstacle).
+        robot_caused_onsets: the episodes whose first sample is robot-caused (the robot's
+            closing speed on that obstacle's pairs above ``approach_tol``): the robot ran into
+            it. The rest began with the robot at rest or moving away; their robot-caused
+            samples, if any, come later (the arm moving inside an obstacle that came to it).
     """
 
     contacts: int
@@ -78,6 +84,8 @@ class Report:
     obstacle_caused_contacts: int = 0
     max_approach_speed: float = 0.0
     first_contact_t: float = float("nan")
+    contact_onsets: int = 0
+    robot_caused_onsets: int = 0
 
     @property
     def cause(self) -> str:
@@ -189,6 +197,8 @@ class _Play(NamedTuple):
     min_distance: float
     power: np.ndarray
     power_joint: np.ndarray
+    onsets: int
+    robot_onsets: int
 
 
 def _play(scene: _Scene, traj: Trajectory, p_obs: np.ndarray, mask: np.ndarray,
@@ -197,9 +207,10 @@ def _play(scene: _Scene, traj: Trajectory, p_obs: np.ndarray, mask: np.ndarray,
     closing speed, :func:`classify_contact`), distances, inverse dynamics."""
     model, data, model_dyn, data_dyn = scene.model, scene.data, scene.model_dyn, scene.data_dyn
     n = traj.t.shape[0]
-    contacts = pairs = robot_caused = 0
+    contacts = pairs = robot_caused = onsets = robot_onsets = 0
     max_approach, first_t, min_dist = 0.0, float("nan"), np.inf
     power, power_joint = np.empty(n), np.empty(n)
+    touching = set()  # obstacle geoms in contact at the previous sample
     for i in range(n):
         data.qpos[:] = traj.q[i]
         for k in range(len(scene.obs_geoms)):
@@ -212,6 +223,12 @@ def _play(scene: _Scene, traj: Trajectory, p_obs: np.ndarray, mask: np.ndarray,
             robot_caused += speed > approach_tol
             max_approach = max(max_approach, speed)
             first_t = traj.t[i] if contacts == 1 else first_t
+        now = {og for _, og in hits}
+        for og in now - touching:  # an episode starts: who closed the gap?
+            onsets += 1
+            robot_onsets += _approach_speed(scene, traj.q[i], traj.qd[i],
+                                            [h for h in hits if h[1] == og]) > approach_tol
+        touching = now
         pairs += len(hits)
         for k, og in enumerate(scene.obs_geoms):
             if mask[k]:
@@ -222,7 +239,8 @@ def _play(scene: _Scene, traj: Trajectory, p_obs: np.ndarray, mask: np.ndarray,
         tau_qd = data_dyn.qfrc_inverse * traj.qd[i]
         power[i] = abs(tau_qd.sum())
         power_joint[i] = np.abs(tau_qd).sum()
-    return _Play(contacts, pairs, robot_caused, max_approach, float(first_t), min_dist, power, power_joint)
+    return _Play(contacts, pairs, robot_caused, max_approach, float(first_t), min_dist, power, power_joint,
+                 onsets, robot_onsets)
 
 
 def classify_contact(approach_speed: float, approach_tol: float = APPROACH_TOL) -> str:
@@ -278,4 +296,5 @@ def validate(trace_or_trajectory, scenario: Scenario, *, robot: Robot | None = N
         robot_caused_contacts=int(played.robot_caused),
         obstacle_caused_contacts=int(played.contacts - played.robot_caused),
         max_approach_speed=float(played.max_approach), first_contact_t=played.first_contact_t,
+        contact_onsets=int(played.onsets), robot_caused_onsets=int(played.robot_onsets),
     )

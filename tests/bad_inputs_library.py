@@ -107,6 +107,8 @@ REPLAN = [
             "ReplanParams.self_margin", r">= 0"),
     rejects("library/replan-length-scale-zero", lambda: planner.ReplanParams(length_scale=0.0),
             "ReplanParams.length_scale", r"> 0"),
+    rejects("library/replan-ssm-time-negative", lambda: planner.ReplanParams(ssm_time=-0.1),
+            "ReplanParams.ssm_time", r">= 0"),
     rejects("library/replan-margin-string", lambda: planner.ReplanParams(margin="0.05"), "ReplanParams.margin",
             "real numbers"),
     rejects("library/replace-params-negative-margin",

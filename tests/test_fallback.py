@@ -32,27 +32,34 @@ def _problem(robot, qd0, rise=0.05):
 CLOSING = 1e-4  # m/s: the score's closing-speed scale
 
 
-def _reference(robot, problem, plan, offset, times, path):
-    """The score's formula, one lead time at a time, with envelope.clearance / self_clearance."""
+def _reference(robot, problem, plan, offset, times, path, others=()):
+    """The score's formula, one lead time at a time, with envelope.clearance / self_clearance;
+    ``others``: the paths of more 5 cm spheres (the closing speed is the largest over capsule-sphere
+    pairs, each from numpy point-segment distances)."""
     def sphere(centre):
         return envelope.Obstacles(a=jnp.asarray(centre[None]), b=jnp.asarray(centre[None]),
                                   radius=jnp.asarray([0.05]), mask=jnp.asarray([True]))
 
-    def closing_on(obs, q, q_next):
-        d = float(envelope.clearance(robot, q, obs))
-        rate = (float(envelope.clearance(robot, q_next, obs)) - d) * 60.0
-        return max(-rate, 0.0) if d < 0.10 else 0.0
+    def capsule_distances(q, centre):  # every envelope capsule to the 5 cm sphere, numpy
+        a, b, r = (np.asarray(x) for x in envelope.capsules_world(robot, q))
+        u = np.clip(np.einsum("cj,cj->c", centre - a, b - a) / np.maximum(np.einsum("cj,cj->c", b - a, b - a), 1e-30), 0, 1)
+        return np.linalg.norm(a + u[:, None] * (b - a) - centre, axis=-1) - r - 0.05
 
+    def closing_on(centre, q, q_next):  # the largest closing speed over the capsules within 10 cm
+        d = capsule_distances(q, centre)
+        rate = (capsule_distances(q_next, centre) - d) * 60.0
+        return float(np.max(np.where(d < 0.10, np.maximum(-rate, 0.0), 0.0)))
+
+    paths = [path, *others]
     score, smallest = 0.0, np.inf
-    for t, centre in zip(times, path):
-        obs = sphere(centre)
+    for k, t in enumerate(times):
         q = trajectory.sample(plan, jnp.asarray([offset + t]))[0][0]
         q_next = trajectory.sample(plan, jnp.asarray([offset + t + 1.0 / 60.0]))[0][0]
-        d_obs = float(envelope.clearance(robot, q, obs))
+        d_obs = min(float(envelope.clearance(robot, q, sphere(p[k]))) for p in paths)
         d_self = float(envelope.self_clearance(robot, q)) - float(problem.params.self_margin)
         c = float(np.clip(min(d_obs, d_self), -0.1, 1.0))
-        # on the sphere where it will be at t, and where it is at t = 0 (times[0])
-        closing = max(closing_on(obs, q, q_next), closing_on(sphere(path[0]), q, q_next))
+        # each sphere where it will be at t, and where it is at t = 0 (times[0])
+        closing = max(max(closing_on(p[k], q, q_next), closing_on(p[0], q, q_next)) for p in paths)
         score += np.exp(-t / 0.5) * (np.exp(-c / 0.02) + closing / CLOSING)
         smallest = min(smallest, c)
     return score, smallest
@@ -83,6 +90,30 @@ def test_fallback_score_penalises_the_robot_closing_on_a_near_obstacle(robot):
         ref, _ = _reference(robot, prob, plan, 0.0, times, path)
         np.testing.assert_allclose(scores[name], ref, rtol=1e-9)
     assert scores["toward"] > scores["away"]
+
+
+def test_fallback_score_counts_the_closing_on_each_obstacle(robot):
+    """A stop that lifts the tool away from the sphere under it and toward a second sphere above
+    it: the clearance to the nearest sphere grows, but the arm closes on the other one, and that
+    counts (the closing speed is taken per obstacle, not on the minimum clearance)."""
+    problem, times, _ = _problem(robot, np.zeros(6), rise=0.0)
+    tool = np.asarray(jaxplan.kinematics.fk_positions(robot, problem.q0))[6]
+    below = np.broadcast_to(tool + [0.0, 0.0, -0.12], (times.size, 3))
+    above = np.broadcast_to(tool + [0.0, 0.0, 0.34], (times.size, 3))
+    up = jnp.asarray([0.0, -0.6, -0.4, 0.0, 0.0, 0.0])  # shoulder and elbow back: the tool rises
+    plan = realtime.stop_plan(robot, problem.q0, up, jnp.zeros(6), 3)
+    score_fn = jax.jit(realtime.fallback_score)
+    scores = {}
+    for name, paths in (("below", [below]), ("both", [below, above])):
+        fc = jaxplan.planner.make_forecast(times, np.stack(paths), [0.05] * len(paths), dtype=robot.dtype)
+        prob = dataclasses.replace(problem, qd0=up, forecast=fc)
+        scores[name] = float(score_fn(prob, plan)[0])
+        ref, _ = _reference(robot, prob, plan, 0.0, times, paths[0], others=paths[1:])
+        np.testing.assert_allclose(scores[name], ref, rtol=1e-9)
+    # the sphere below is the nearest while the stop moves (lead times 0 and 1/6 s: its
+    # clearance -1.0 and 3.9 cm, the one above 5.6 and 4.8 cm), so a closing speed taken on the
+    # minimum clearance would not see the arm closing on the one above
+    assert scores["both"] > scores["below"] + 100.0
 
 
 def test_initial_plan_is_within_table_2_on_random_moves(robot):

@@ -136,6 +136,86 @@ def test_clearance_moving_static_and_inflated_obstacles_match_numpy():
     np.testing.assert_allclose(ev0.min_clearance, ref0, atol=1e-9)
 
 
+def test_obstacle_clearances_are_per_obstacle_and_their_minimum_is_clearance_at():
+    """One column per obstacle (the moving one, then the static one), each against the numpy
+    capsule-sphere distance to that obstacle alone; their minimum is ``clearance_at``'s."""
+    q0 = np.array([-0.4, 0.4, 0.5, 0.0, 0.6, -0.4])
+    problem = pl.replace_params(_one_segment_problem(q0, q0), k_sigma=0.0)
+    rng = np.random.default_rng(0)
+    q = q0 + rng.uniform(-0.5, 0.5, (3, 6))
+    t = np.array([0.0, 1.5, 4.0])
+    per = np.asarray(jax.jit(pl.obstacle_clearances)(problem, q, t))
+    assert per.shape == (3, 2)
+    for i in range(3):
+        np.testing.assert_allclose(per[i, 0], _np_clearance(q[i], [(C0 + t[i] * V_OBS, MOVING_R)]), atol=1e-9)
+        np.testing.assert_allclose(per[i, 1], _np_clearance(q[i], [(STATIC_C, STATIC_R)]), atol=1e-9)
+    d_obs, _ = jax.jit(pl.clearance_at)(problem, q, t)
+    np.testing.assert_array_equal(np.asarray(d_obs), per.min(axis=1))
+    pairs = np.asarray(jax.jit(pl.obstacle_clearances, static_argnames="per_capsule")(problem, q, t, per_capsule=True))
+    assert pairs.shape == (3, len(ROBOT.capsule_frame), 2)
+    np.testing.assert_array_equal(pairs.min(axis=1), per)
+
+
+def _np_ssm_clearance(q, qd, spheres, tau, h=1e-6):
+    """min over capsule-sphere pairs of d - tau max(closing, 0), closing by a numpy central
+    difference of the pair's distance along qd (the spheres held still)."""
+    frames = [dh_frames_numpy(*(np.asarray(getattr(ROBOT, n)) for n in
+                                ("dh_d", "dh_a", "dh_alpha", "theta_offset")), qq) for qq in (q, q + h * qd, q - h * qd)]
+    best = np.inf
+    for k, f in enumerate(ROBOT.capsule_frame):
+        ends = [(fr[f][:3, :3] @ np.asarray(ROBOT.capsule_a[k]) + fr[f][:3, 3],
+                 fr[f][:3, :3] @ np.asarray(ROBOT.capsule_b[k]) + fr[f][:3, 3]) for fr in frames]
+        rk = float(ROBOT.capsule_radius[k])
+        for c, rs in spheres:
+            d0, dp, dm = (_np_capsule_point(a, b, rk, c) - rs for a, b in ends)
+            closing = -(dp - dm) / (2 * h)
+            best = min(best, d0 - tau * max(closing, 0.0))
+    return best
+
+
+def test_ssm_clearance_subtracts_the_closing_allowance_per_pair():
+    """``ssm_clearance``: each capsule-obstacle pair's distance less ``ssm_time`` times the
+    robot's closing speed on it, against a numpy central difference; 0 s = ``clearance_at``; in
+    ``evaluate``, the clearance violation of a plan grows with ``ssm_time`` by the same rule."""
+    q0 = np.array([-0.4, 0.4, 0.5, 0.0, 0.6, -0.4])
+    problem = pl.replace_params(_one_segment_problem(q0, q0), k_sigma=0.0, ssm_time=0.3)
+    rng = np.random.default_rng(1)
+    q = q0 + rng.uniform(-0.5, 0.5, (4, 6))
+    qd = rng.uniform(-1.0, 1.0, (4, 6))
+    t = np.array([0.0, 1.0, 2.5, 4.0])
+    got = np.asarray(jax.jit(pl.ssm_clearance)(problem, q, qd, t))
+    for i in range(4):
+        spheres = [(C0 + t[i] * V_OBS, MOVING_R), (STATIC_C, STATIC_R)]
+        np.testing.assert_allclose(got[i], _np_ssm_clearance(q[i], qd[i], spheres, 0.3), atol=1e-7)
+        assert got[i] <= _np_clearance(q[i], spheres) + 1e-12
+    off = pl.replace_params(problem, ssm_time=0.0)
+    np.testing.assert_allclose(np.asarray(jax.jit(pl.ssm_clearance)(off, q, qd, t)),
+                               np.asarray(jax.jit(pl.clearance_at)(off, q, t)[0]), atol=1e-12)
+    # not vacuous: some pair closes, and the allowance moves the minimum
+    assert (got < np.asarray(jax.jit(pl.clearance_at)(off, q, t)[0]) - 1e-3).any()
+
+
+def test_evaluate_counts_the_ssm_allowance():
+    """A one-segment move toward the static sphere: with ``ssm_time`` the clearance violation is
+    ``max(0, margin - min(d - ssm_time closing)) / length_scale`` over the clearance samples."""
+    q0 = np.array([-0.4, 0.4, 0.5, 0.0, 0.6, -0.4])
+    qg = np.array([0.8, 0.7, 0.3, 0.0, 0.6, 0.8])
+    problem = pl.replace_params(_one_segment_problem(q0, qg), k_sigma=0.0, margin=0.3)
+    x = np.array([3.0])
+    plan = pl.decode(problem, x)
+    s = np.arange(1, problem.num_samples + 1) / problem.num_samples
+    t, (q, qd, _, _) = tr.sample_normalised(plan, s)
+    t, q, qd = np.asarray(t).reshape(-1), np.asarray(q).reshape(-1, 6), np.asarray(qd).reshape(-1, 6)
+    base = EV_FULL(problem, x)
+    for tau in (0.0, 0.5):
+        ev = EV_FULL(pl.replace_params(problem, ssm_time=tau), x)
+        ref = min(_np_ssm_clearance(q[i], qd[i], [(C0 + t[i] * V_OBS, MOVING_R), (STATIC_C, STATIC_R)], tau)
+                  for i in range(t.size))
+        np.testing.assert_allclose(ev.kinds.clearance, max(0.0, 0.3 - ref) / 0.05, atol=1e-6)
+        np.testing.assert_allclose(ev.min_clearance, base.min_clearance, atol=1e-12)  # reported unchanged
+    assert float(EV_FULL(pl.replace_params(problem, ssm_time=0.5), x).kinds.clearance) > float(base.kinds.clearance)
+
+
 def test_straight_line_collides_reference_plan_avoids(example):
     x_line = pl.straight_line_x(example)
     ev_line = EV_FULL(example, x_line)

@@ -84,6 +84,7 @@ def test_contact_cause_robot_moving_into_a_still_obstacle(robot, nominal):
     assert rep.robot_caused_contacts > 0 and rep.max_approach_speed > 0.05
     assert rep.robot_caused_contacts + rep.obstacle_caused_contacts == rep.contacts
     assert 0.0 < rep.first_contact_t < float(plan.duration)
+    assert rep.contact_onsets >= 1 and rep.robot_caused_onsets >= 1  # it ran into it
 
 
 def test_contact_cause_obstacle_coming_to_a_robot_at_rest(robot, nominal):
@@ -101,5 +102,36 @@ def test_contact_cause_obstacle_coming_to_a_robot_at_rest(robot, nominal):
     rep = sim.validate(rest, moving, robot=robot)
     assert rep.contacts > 0 and rep.cause == "obstacle"
     assert rep.robot_caused_contacts == 0 and rep.max_approach_speed == pytest.approx(0.0, abs=1e-9)
+    assert rep.contact_onsets == 1 and rep.robot_caused_onsets == 0  # one pass through the flange
     assert sim.classify_contact(0.0) == "obstacle" and sim.classify_contact(0.1) == "robot"
     assert sim.validate(rest, _static_obstacle(sc, flange + 5.0), robot=robot).cause == "none"
+
+
+def test_contact_onset_is_obstacle_caused_when_the_arm_moves_only_inside_it(robot, nominal):
+    """An obstacle comes to the resting flange and stays there; after it arrived the arm moves
+    the flange toward the sphere's centre: the later samples are robot-caused, the episode's
+    onset is not (the robot did not run into it)."""
+    sc, _ = nominal
+    q = np.asarray(sc.q_start, float)
+    flange = np.asarray(jaxplan.kinematics.fk_positions(robot, jnp.asarray(q)))[6]
+    # the flange's velocity for joint rates qd (numeric Jacobian), toward the obstacle's rest point
+    h = 1e-6
+    J = np.stack([(np.asarray(jaxplan.kinematics.fk_positions(robot, jnp.asarray(q + h * e)))[6] - flange) / h
+                  for e in np.eye(6)], axis=1)
+    n = 401
+    t = np.linspace(0.0, 2.0, n)
+    rest_at = flange + np.array([0.07, 0.0, 0.0])  # the obstacle's centre when it stops
+    ts = np.arange(sc.obstacle_p.shape[0]) * sc.truth_dt
+    path = rest_at + np.outer(np.minimum(ts - 1.0, 0.0), [0.3, 0.0, 0.0])  # arrives at t = 1 s, stays
+    v = np.where(ts < 1.0, 0.3, 0.0)[:, None] * np.array([1.0, 0.0, 0.0])
+    staying = sc.__class__(**{**sc.__dict__, "obstacle_p": jnp.asarray(path[:, None, :]),
+                              "obstacle_v": jnp.asarray(v[:, None, :])})
+    qd_dir = np.linalg.pinv(J) @ np.array([0.02, 0.0, 0.0])  # 2 cm/s toward the centre
+    s = np.clip(t - 1.5, 0.0, None)  # the arm starts moving at 1.5 s, inside the obstacle
+    qs = q + np.outer(s, qd_dir)
+    qds = np.where((t >= 1.5)[:, None], qd_dir, 0.0)
+    traj = sim.Trajectory(t, qs, qds, np.zeros((n, 6)), np.zeros((n, 6)))
+    rep = sim.validate(traj, staying, robot=robot)
+    assert rep.contacts > 0 and rep.cause == "robot" and rep.robot_caused_contacts > 0
+    assert rep.contact_onsets == 1 and rep.robot_caused_onsets == 0
+    assert rep.first_contact_t < 1.5

@@ -41,12 +41,14 @@ def test_outputs_and_their_consistency(swept):
     for r in rows:
         assert int(r["robot_caused_contacts"]) + int(r["obstacle_caused_contacts"]) == int(r["contacts"])
         assert (r["cause"] == "none") == (int(r["contacts"]) == 0)
+        assert int(r["robot_caused_onsets"]) == 0 or r["cause"] == "robot"  # an onset is a contact sample
         assert (r["reason"] != "") or r["arrived_in_time"] == "True"
     k = summary["contact_runs"]["count"]
     assert k == sum(int(r["contacts"]) > 0 for r in rows)
     lo, hi = summary["contact_runs"]["ci95"]
     assert 0.0 <= lo <= k / 3 <= hi <= 1.0
     assert summary["robot_caused_contact_runs"]["count"] + summary["obstacle_caused_contact_runs"]["count"] == k
+    assert summary["robot_caused_onset_runs"]["count"] <= summary["robot_caused_contact_runs"]["count"]
     speed = json.loads((swept / "speed.json").read_text())
     assert speed["scenario_frames"] == 2 * 2 * 24 and speed["scenario_frames_per_s"] > 0
     md = (swept / "summary.md").read_text()

@@ -15,7 +15,8 @@ calls; it is pure, jittable and vmappable over particles (``x``) and over proble
   4. clearance of the envelope to every obstacle at ``num_samples`` samples per segment, each
      obstacle taken at its forecast position at the same absolute time, its radius inflated by
      ``k_sigma * sigma(t)`` (:class:`jaxplan.planner.Forecast`); static obstacles;
-     self-collision clearance.
+     self-collision clearance; with ``ssm_time`` > 0, each pair's clearance less ``ssm_time``
+     times the robot's closing speed on it (:func:`ssm_clearance`).
 
 Constraint violation, per kind, normalised to be comparable (:class:`Violations`); the total is
 their sum; 0 means feasible. NaN anywhere in F or the violation becomes +inf.
@@ -36,7 +37,7 @@ from jaxplan.robot import NUM_JOINTS
 
 Array = jax.Array
 
-__all__ = ["Violations", "Evaluation", "clearance_at", "evaluate_plan", "evaluate_full", "evaluate",
+__all__ = ["Violations", "Evaluation", "clearance_at", "obstacle_clearances", "ssm_clearance", "evaluate_plan", "evaluate_full", "evaluate",
            "evaluate_batch", "evaluate_problems"]
 
 
@@ -47,7 +48,8 @@ class Violations:
 
     position, velocity, acceleration, jerk: as :class:`jaxplan.trajectory.LimitViolations`
     (excess over the range / relative excess over the scaled limit). clearance:
-    ``max(0, margin - min clearance) / length_scale``; self_collision: the same with
+    ``max(0, margin - min clearance) / length_scale`` (with ``ssm_time`` > 0 the minimum is of
+    :func:`ssm_clearance`: each pair's clearance less its speed allowance); self_collision: the same with
     ``self_margin``; bounds: the largest excess of x beyond the box, over the box's width
     (x is clipped into the box before decoding, and flagged here).
     """
@@ -88,21 +90,27 @@ def _nan_to_inf(x: Array) -> Array:
     return jnp.where(jnp.isnan(x), jnp.inf, x)
 
 
-def clearance_at(problem: ReplanProblem, q, t) -> tuple[Array, Array]:
-    """Clearance of configurations ``q (N, 6)`` at absolute times ``t (N,)`` (m).
+def obstacle_clearances(problem: ReplanProblem, q, t, per_capsule: bool = False) -> Array:
+    """Clearance of configurations ``q (N, 6)`` at absolute times ``t (N,)`` to each obstacle (m).
 
-    One FK per configuration serves all three checks: envelope capsules against the forecast
-    spheres at time t (``geometry.capsule_sphere``, radii inflated by ``k_sigma * sigma(t)``),
-    against the static obstacles (``geometry.capsule_capsule``) and the self-collision pairs.
-    Equal to :func:`jaxplan.clearance` / :func:`jaxplan.envelope.self_clearance` (tested).
+    The envelope capsules against every forecast sphere at time t (``geometry.capsule_sphere``,
+    radii inflated by ``k_sigma * sigma(t)``), then against every static obstacle
+    (``geometry.capsule_capsule``), each the minimum over the capsules (``per_capsule``, static:
+    every capsule apart).
 
     Returns:
-        ``(obstacle clearance (N,), self clearance (N,))``; +inf where there is no obstacle
-        (no self pair).
+        ``(N, O + S)`` (``per_capsule``: ``(N, C, O + S)``, C the envelope's capsules): the
+        ``O`` moving obstacles (forecast order), then the ``S`` static ones; +inf where an
+        obstacle is masked out.
     """
-    robot = problem.robot
-    a, b, r = envelope.capsules_world(robot, q)  # (N, C, 3), (C,)
-    r = r.astype(a.dtype)
+    a, b, r = envelope.capsules_world(problem.robot, q)  # (N, C, 3), (C,)
+    if per_capsule:
+        return _pair_clearances(problem, a, b, r.astype(a.dtype), t)
+    return _obstacle_clearances(problem, a, b, r.astype(a.dtype), t)
+
+
+def _pair_clearances(problem: ReplanProblem, a, b, r, t) -> Array:
+    """``(N, C, O + S)``: every capsule against every obstacle (moving at time t, then static)."""
     moving = problem.forecast.at(t, problem.params.k_sigma)  # fields (N, O, ...)
     # (N, C, O): every capsule against every forecast sphere at the sample's time
     cap_sph = jax.vmap(geometry.capsule_sphere, in_axes=(None, None, None, 0, 0))
@@ -115,8 +123,49 @@ def clearance_at(problem: ReplanProblem, q, t) -> tuple[Array, Array]:
     d_st = jax.vmap(per_cap_st, in_axes=(0, 0, None, None, None, None))(
         a, b, r, st.a.astype(a.dtype), st.b.astype(a.dtype), st.radius.astype(a.dtype))
     d_st = jnp.where(st.mask[None, None, :], d_st, jnp.inf)
-    d_obs = jnp.minimum(jnp.min(d_mov, axis=(-2, -1), initial=jnp.inf),
-                        jnp.min(d_st, axis=(-2, -1), initial=jnp.inf))
+    return jnp.concatenate([d_mov, d_st], axis=-1)
+
+
+def _obstacle_clearances(problem: ReplanProblem, a, b, r, t) -> Array:
+    return jnp.min(_pair_clearances(problem, a, b, r, t), axis=-2, initial=jnp.inf)
+
+
+def ssm_clearance(problem: ReplanProblem, q, qd, t) -> Array:
+    """The clearance less the speed and separation allowance (m), ``(N,)``: for configurations
+    ``q (N, 6)`` moving with ``qd (N, 6)`` at absolute times ``t (N,)``, the minimum over
+    capsule-obstacle pairs of ``d - ssm_time * max(closing, 0)``, ``closing = -dd/dt`` the
+    robot's own closing speed on that obstacle (m/s; a forward-mode derivative of the pair's
+    distance along ``qd``, the obstacle held where the forecast puts it at t). With
+    ``ssm_time = 0`` the obstacle clearance of :func:`clearance_at`.
+    """
+    robot = problem.robot
+
+    def pairs(qq):
+        a, b, r = envelope.capsules_world(robot, qq)
+        return _pair_clearances(problem, a, b, r.astype(a.dtype), t)
+
+    d, dd = jax.jvp(pairs, (q,), (qd.astype(q.dtype),))
+    closing = jnp.where(jnp.isfinite(d), jnp.maximum(-dd, 0.0), 0.0)
+    eff = d - problem.params.ssm_time * closing
+    return jnp.min(eff, axis=(-2, -1), initial=jnp.inf)
+
+
+def clearance_at(problem: ReplanProblem, q, t) -> tuple[Array, Array]:
+    """Clearance of configurations ``q (N, 6)`` at absolute times ``t (N,)`` (m).
+
+    One FK per configuration serves all three checks: envelope capsules against the forecast
+    spheres at time t and the static obstacles (the minimum of :func:`obstacle_clearances`),
+    and the self-collision pairs.
+    Equal to :func:`jaxplan.clearance` / :func:`jaxplan.envelope.self_clearance` (tested).
+
+    Returns:
+        ``(obstacle clearance (N,), self clearance (N,))``; +inf where there is no obstacle
+        (no self pair).
+    """
+    robot = problem.robot
+    a, b, r = envelope.capsules_world(robot, q)  # (N, C, 3), (C,)
+    r = r.astype(a.dtype)
+    d_obs = jnp.min(_obstacle_clearances(problem, a, b, r, t), axis=-1, initial=jnp.inf)
     if robot.self_pairs:
         i = np.asarray([pr[0] for pr in robot.self_pairs])
         j = np.asarray([pr[1] for pr in robot.self_pairs])
@@ -147,16 +196,19 @@ def evaluate_plan(problem: ReplanProblem, plan: tr.Plan) -> Evaluation:
     lim = tr.limit_violations(robot, *states, scale=p.limit_scale)
 
     s = jnp.arange(1, problem.num_samples + 1) / problem.num_samples
-    t, (q, _, _, _) = tr.sample_normalised(plan, s)
-    d_obs, d_self = clearance_at(problem, q.reshape(-1, NUM_JOINTS), t.reshape(-1))
+    t, (q, qd, _, _) = tr.sample_normalised(plan, s)
+    q, qd, t = q.reshape(-1, NUM_JOINTS), qd.reshape(-1, NUM_JOINTS), t.reshape(-1)
+    d_obs, d_self = clearance_at(problem, q, t)
     min_obs = jnp.min(d_obs)
     min_self = jnp.min(d_self, initial=jnp.inf)
+    # speed and separation monitoring: only where it is on (the branch costs a forward-mode pass)
+    min_ssm = jax.lax.cond(p.ssm_time > 0, lambda: jnp.min(ssm_clearance(problem, q, qd, t)), lambda: min_obs)
     kinds = Violations(
         position=lim.position,
         velocity=lim.velocity,
         acceleration=lim.acceleration,
         jerk=lim.jerk,
-        clearance=jnp.maximum(p.margin - min_obs, 0.0) / p.length_scale,
+        clearance=jnp.maximum(p.margin - jnp.minimum(min_obs, min_ssm), 0.0) / p.length_scale,
         self_collision=jnp.maximum(p.self_margin - min_self, 0.0) / p.length_scale,
         bounds=jnp.zeros_like(s1),
     )

@@ -46,10 +46,17 @@ class ReplanParams:
         limit_scale: factor on Table 2's velocity, acceleration and jerk limits.
         length_scale: length (m) that normalises clearance violations (a violation of 1 = one
             length_scale too close).
+        ssm_time: speed and separation monitoring (s, default 0 = off): at every clearance
+            sample, each envelope capsule's clearance to each obstacle must exceed ``margin``
+            plus ``ssm_time`` times the robot's own closing speed on that obstacle (m/s; the
+            obstacle held where the forecast puts it, > 0 only toward it), so a plan that moves
+            toward an obstacle slows down near it, and a stop from it has room (ISO/TS 15066's
+            protective separation distance, with the obstacle's own motion left to the
+            forecast). Moving away costs nothing.
 
     Raises:
         ValueError: (for concrete values; traced ones pass) a value that is not a finite real
-            number, a negative ``margin``, ``k_sigma`` or ``self_margin``, or a ``limit_scale``
+            number, a negative ``margin``, ``k_sigma``, ``self_margin`` or ``ssm_time``, or a ``limit_scale``
             or ``length_scale`` that is not > 0 (a limit scale <= 0 would pass every plan).
     """
 
@@ -58,6 +65,7 @@ class ReplanParams:
     self_margin: Array | float = 0.0
     limit_scale: Array | float = 1.0
     length_scale: Array | float = 0.05
+    ssm_time: Array | float = 0.0
 
     def __post_init__(self):
         for name, lo_open, unit in _PARAM_RULES:
@@ -70,7 +78,7 @@ class ReplanParams:
 #: (field, lower bound 0 open, unit) of :class:`ReplanParams`
 _PARAM_RULES = (("margin", False, "m"), ("k_sigma", False, "forecast sigmas"),
                 ("self_margin", False, "m"), ("limit_scale", True, "factor on Table 2's limits"),
-                ("length_scale", True, "m"))
+                ("length_scale", True, "m"), ("ssm_time", False, "s"))
 
 
 def _host_value(v) -> bool:
