@@ -121,8 +121,8 @@ def fallback_score(problem: planner.ReplanProblem, plan: tr.Plan, offset=0.0) ->
     the closing on the obstacle where the forecast puts it at ``t`` and on the obstacle where it
     is at lead time 0, each counted where that capsule's clearance to that obstacle is under
     10 cm (per pair, as the sweep classifies a contact: the tool backing out of an obstacle can
-    swing the wrist into it, and backing away from one obstacle can close on another). The first term is a smooth leximin of the clearance;
-    the second is what ISO/TS 15066 speed and separation monitoring forbids -- the robot moving
+    swing the wrist into it, and backing away from one obstacle can close on another). The
+    first term is a smooth leximin of the clearance; the second is what ISO/TS 15066 speed and separation monitoring forbids -- the robot moving
     *toward* a person close to it -- weighted so that it comes first (1 mm/s of closing weighs
     as much as a forecast 5 cm deep in contact): a robot that must stop near an obstacle
     prefers to stop or back off rather than brake into it, even where that leaves the forecast
