@@ -32,6 +32,7 @@ COMMANDS: dict[str, str] = {
     "table3": "experiments.table3",
     "fig8": "experiments.fig8",
     "fig9": "experiments.fig9",
+    "frozen": "experiments.frozen",
 }
 
 

@@ -86,6 +86,16 @@ CASES = [
     _in_tmp("cli/fig9-timed-seeds-negative", ["fig9", *LOOP, "--timed-seeds", "-1"], "--timed-seeds", ">= 0"),
     _in_tmp("cli/fig9-md-is-a-folder", ["fig9", "--out", "TMP/out", "--md", "TMP"], "--md", "existing folder"),
     _in_tmp("cli/fig9-archive-0", ["fig9", *LOOP, "--archive", "0"], "--archive", ">= 1"),
+    # frozen
+    _in_tmp("cli/frozen-optimizer-unknown", ["frozen", *LOOP, "--optimizers", "pso"], "--optimizers", "subset of"),
+    _in_tmp("cli/frozen-optimizer-repeated", ["frozen", *LOOP, "--optimizers", "mopso,mopso"], "--optimizers",
+            "without repeats"),
+    _in_tmp("cli/frozen-budget-too-small", ["frozen", *LOOP, "--evaluations", "20"], "--evaluations", "too small"),
+    _in_tmp("cli/frozen-no-problems", ["frozen", *LOOP, "--paper-problems", "0", "--random-problems", "0"],
+            "--paper-problems", ">= 1"),
+    _in_tmp("cli/frozen-runs-0", ["frozen", *LOOP, "--runs", "0"], "--runs", ">= 1"),
+    _in_tmp("cli/frozen-random-seed-negative", ["frozen", *LOOP, "--random-seed", "-1"], "--random-seed", ">= 0"),
+    _in_tmp("cli/frozen-md-is-a-folder", ["frozen", "--out", "TMP/out", "--md", "TMP"], "--md", "existing folder"),
     # plan: the problem file (missing, not JSON, wrong shapes: docs/plan.md) and the plan file
     cli_rejects("cli/plan-problem-missing", ["plan", "--problem", "/nonexistent/p.json", "--out", "/tmp/x.json"],
                 "--problem", "cannot read"),
@@ -197,7 +207,7 @@ def _defaults_pass():
     os.chdir(ROOT)
     try:
         for name in ("demo", "plan", "check", "bench-core", "bench-evaluate", "bench-replan", "prediction", "bench-prediction",
-                     "bench-realtime", "table3", "fig8", "fig9", "sweep"):
+                     "bench-realtime", "table3", "fig8", "fig9", "frozen", "sweep"):
             module = cli.COMMANDS[name]
             args = cli.build_parser(name).parse_args([name, *extra.get(name, [])])
             if name == "prediction":
