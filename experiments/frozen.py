@@ -179,6 +179,9 @@ def record(args, robot) -> tuple[list[planner.ReplanProblem], list[dict]]:
             prog(got)
         if got < want:
             log("frozen", f"only {got} of {want} {source} problems after {tries} runs")
+    if not problems:
+        raise ValueError("no re-plan problem was recorded: the loop never ran its optimiser on the runs tried "
+                         "(try other --paper-seed0 / --random-seed values or more --paper-problems / --random-problems)")
     num = max(p.forecast.num for p in problems)
     return [_pad_obstacles(p, num) for p in problems], meta
 
