@@ -80,6 +80,15 @@ class CoreSpec:
         mutation_rate: per-particle probability of the Gaussian mutation of eq. (18), or None
             for no mutation (MMOPSO).
         mutation_form: mean of eq. (18), "midpoint" or "printed" (static).
+        velocity_update: "mmopso" (static, default): ``w v`` plus *either* the pbest *or* the
+            gbest term (probability ``p_pbest``), MMOPSO's two search strategies; "eq14": ``w v
+            + C1 r1 (pbest - x) + C2 r2 (gbest - x)``, the summed update of eq. (14) as printed
+            (``p_pbest`` unused).
+        mutation: "every_iteration" (static, default): eq. (18) replaces a particle's move with
+            probability ``mutation_rate`` at every iteration; "initialisation": every particle is
+            moved by eq. (18) at the first iteration (iteration 0) and never again
+            (``mutation_rate`` unused) -- the paper's "Gaussian mutation ... to initialize the
+            particles". Ignored when ``mutation_rate`` is None.
     """
 
     weights: jax.Array
@@ -94,6 +103,8 @@ class CoreSpec:
     p_m: Any
     mutation_rate: Any = None
     mutation_form: str = static_field("midpoint")
+    velocity_update: str = static_field("mmopso")
+    mutation: str = static_field("every_iteration")
 
 
 def init(key, problem: Problem, select: Select, *, num_particles: int, archive_size: int,
@@ -186,11 +197,17 @@ def step(key, state: State, problem: Problem, select: Select, spec: CoreSpec):  
         C2 = jax.random.uniform(keys[4], (P, 1), dt, spec.c_low, spec.c_high)
         use_pbest = jax.random.uniform(keys[5], (P, 1), dt) < spec.p_pbest
         inertia = jnp.asarray(spec.inertia, dt)
-        vel = inertia * state.velocity + jnp.where(use_pbest, C1 * r1 * (PB - state.x),
-                                                   C2 * r2 * (GB - state.x))
+        to_pb, to_gb = C1 * r1 * (PB - state.x), C2 * r2 * (GB - state.x)
+        if spec.velocity_update == "eq14":
+            vel = inertia * state.velocity + to_pb + to_gb
+        else:
+            vel = inertia * state.velocity + jnp.where(use_pbest, to_pb, to_gb)
         x_new = state.x + vel
         if spec.mutation_rate is not None:
-            mutate = jax.random.uniform(keys[6], (P, 1), dt) < spec.mutation_rate
+            if spec.mutation == "initialisation":
+                mutate = jnp.broadcast_to(state.iteration == 0, (P, 1))
+            else:
+                mutate = jax.random.uniform(keys[6], (P, 1), dt) < spec.mutation_rate
             x_new = jnp.where(mutate, gaussian_mutation(keys[7], PB, GB, spec.mutation_form), x_new)
             vel = jnp.where(mutate, -state.velocity, vel)
         x_new = jnp.clip(x_new, lo, hi)

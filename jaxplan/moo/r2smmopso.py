@@ -15,9 +15,23 @@ polynomial-mutation search on the archive). The paper's changes:
 
 Choices the paper leaves open (each is a param):
 
-* *When mutation fires*: per particle and iteration with probability ``mutation_rate``
+* *When mutation fires*: the paper says "we choose the Gaussian mutation strategy to initialize
+  the particles" but gives eq. (18) in terms of each iteration's pbest and gbest. ``mutation =
+  "every_iteration"`` (default): per particle and iteration with probability ``mutation_rate``
   (default 0.1), replacing that particle's PSO move; the velocity is reversed (``v <- -v``,
-  eq. 18). ``mutation_rate = 0`` turns it off.
+  eq. 18); ``mutation_rate = 0`` turns it off. ``mutation = "initialisation"`` (the printed
+  reading): every particle is placed by eq. (18) at the first iteration (iteration 0, once the
+  initial swarm has given pbest and gbest) and never again.
+* *Velocity update*: ``velocity_update = "mmopso"`` (default) is MMOPSO's either/or of the pbest
+  and gbest terms (probability ``p_pbest``) with pbest taken from the archive (PBI);
+  ``"eq14"`` is eq. (14) as printed, ``w v + C1 r1 (pbest - x) + C2 r2 (gbest - x)``, with the
+  same leaders.
+* *Weighting in R2, eq. (16)*: the printed form divides by the weights,
+  ``max_i |f_i - z*_i| / w_i``; ``r2_weighting = "w"`` (default) multiplies,
+  ``max_i w_i |f_i - z*_i|``, the usual weighted Tchebycheff of the R2 literature (with
+  ``1 / w`` a corner weight (1, 0, 0) ranks by the *other* objectives). ``r2_weighting =
+  "inverse_w"`` is the printed form, with weights below :data:`R2_EPS` raised to it (so a zero
+  weight gives a finite, very large factor ``1 / R2_EPS``).
 * *Mean of eq. (18)*: ``mutation_form = "midpoint"`` (default, ``(x_pb + x_gb)/2``;
   docs/design.md, "Reading the paper": the printed minus sign is a typo) or ``"printed"``
   (``(x_gb - x_pb)/2``). Std ``|x_gb - x_pb|`` per variable. ``x_pb``/``x_gb`` are the
@@ -48,9 +62,14 @@ from jaxplan.moo._mmopso_core import State
 from jaxplan.moo.pareto_archive import update_r2
 from jaxplan.moo.problem import Problem
 
-__all__ = ["Params", "State", "init", "step", "run", "inertia", "evaluations_per_iteration"]
+__all__ = ["Params", "State", "init", "step", "run", "inertia", "r2_weight_vectors", "evaluations_per_iteration",
+           "R2_EPS", "R2_WEIGHTINGS", "VELOCITY_UPDATES", "MUTATIONS"]
 
 _MUTATION_FORMS = ("midpoint", "printed")
+R2_WEIGHTINGS = ("w", "inverse_w")  #: ``Params.r2_weighting`` values (eq. (16) as used / as printed)
+VELOCITY_UPDATES = ("mmopso", "eq14")  #: ``Params.velocity_update`` values
+MUTATIONS = ("every_iteration", "initialisation")  #: ``Params.mutation`` values
+R2_EPS = 1e-6  #: smallest weight of ``r2_weighting="inverse_w"`` (a zero weight -> 1 / R2_EPS)
 
 
 @jax.tree_util.register_dataclass
@@ -69,6 +88,9 @@ class Params:
         mutation_form: "midpoint" or "printed" (static), see the module docstring.
         normalise: normalise objectives for R2 contributions (static).
         greedy: greedy R2 truncation (static).
+        r2_weighting: "w" (default) or "inverse_w" (eq. (16) as printed) (static).
+        velocity_update: "mmopso" (default) or "eq14" (eq. (14) as printed) (static).
+        mutation: "every_iteration" (default) or "initialisation" (static).
     """
 
     a: Any = 0.25
@@ -87,11 +109,16 @@ class Params:
     mutation_form: str = static_field("midpoint")
     normalise: bool = static_field(True)
     greedy: bool = static_field(True)
+    r2_weighting: str = static_field("w")
+    velocity_update: str = static_field("mmopso")
+    mutation: str = static_field("every_iteration")
 
     def __post_init__(self):
-        if self.mutation_form not in _MUTATION_FORMS:
-            raise ValueError(f"r2smmopso.Params.mutation_form must be one of {_MUTATION_FORMS}, "
-                             f"got {self.mutation_form!r}")
+        for name, allowed in (("mutation_form", _MUTATION_FORMS), ("r2_weighting", R2_WEIGHTINGS),
+                              ("velocity_update", VELOCITY_UPDATES), ("mutation", MUTATIONS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"r2smmopso.Params.{name} must be one of {allowed}, "
+                                 f"got {getattr(self, name)!r}")
         for name in ("a", "b", "c"):
             _common.check_range("r2smmopso.Params", name, getattr(self, name))
         for name in ("c_low", "c_high", "pbi_theta", "eta_c", "eta_m", "p_m"):
@@ -106,10 +133,20 @@ def inertia(params: Params, iteration, num_iterations):
     return params.a * jnp.cos(jnp.pi * params.c * t) + params.b
 
 
+def r2_weight_vectors(params: Params, W):
+    """The weights R2 selection multiplies by: ``W`` (``r2_weighting="w"``) or ``1 / max(W,
+    R2_EPS)`` (``"inverse_w"``, eq. (16) as printed). ``W``: ``(K, m)``."""
+    if params.r2_weighting == "inverse_w":
+        return 1.0 / jnp.maximum(W, jnp.asarray(R2_EPS, W.dtype))
+    return W
+
+
 def _selector(params: Params, W, archive_size: int):
+    W_r2 = r2_weight_vectors(params, W)
+
     def select(key, cand, z):
         del key
-        return update_r2(cand, archive_size, W, z, params.normalise, params.greedy)
+        return update_r2(cand, archive_size, W_r2, z, params.normalise, params.greedy)
     return select
 
 
@@ -144,7 +181,8 @@ def step(key, state: State, problem: Problem, params: Params):
         weights=W, inertia=inertia(params, state.iteration, state.num_iterations),
         c_low=params.c_low, c_high=params.c_high, p_pbest=params.p_pbest,
         pbi_theta=params.pbi_theta, eta_c=params.eta_c, p_c=params.p_c, eta_m=params.eta_m,
-        p_m=params.p_m, mutation_rate=params.mutation_rate, mutation_form=params.mutation_form)
+        p_m=params.p_m, mutation_rate=params.mutation_rate, mutation_form=params.mutation_form,
+        velocity_update=params.velocity_update, mutation=params.mutation)
     return _mmopso_core.step(key, state, problem, select, spec)
 
 
