@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from experiments._stats import holm
 from jaxplan import moo
 
-__all__ = ["REF", "normalised_hypervolumes", "holm", "paired_test", "compare"]
+__all__ = ["REF", "normalised_hypervolumes", "paired_test", "compare"]
 
 REF = 1.1  # reference point of the normalised objectives (each)
 
@@ -68,18 +69,6 @@ def normalised_hypervolumes(F, V, valid):
             for r in range(R):
                 hv[m, n, r] = moo.hypervolume_host((F[m, n, r] - lo) / span, ref, ok[m, n, r])
     return hv, solvable
-
-
-def holm(pvalues):
-    """Holm's step-down adjusted p-values (same order as given; NaN stays NaN)."""
-    p = np.asarray(pvalues, float)
-    out = np.full_like(p, np.nan)
-    idx = [i for i in np.argsort(p) if np.isfinite(p[i])]
-    k, running = len(idx), 0.0
-    for rank, i in enumerate(idx):
-        running = max(running, min(1.0, (k - rank) * p[i]))
-        out[i] = running
-    return out
 
 
 def paired_test(a, b) -> dict:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments import _args, _chunks
+from experiments import _args, _chunks, _stats
 from experiments._log import Progress
 
 GROUPS = {  # the paper's winner, and three groups of our choosing (the paper does not list them)
@@ -55,6 +55,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--full", action="store_true",
                         help="CEC 2009 protocol: 300,000 evaluations, 100 particles, archive 100")
     parser.add_argument("--no-grid", action="store_true", help="only the four groups")
+    parser.add_argument("--report-only", action="store_true",
+                        help="only rewrite the report from the stored chunks (compute nothing)")
     parser.add_argument("--grid-a", type=float, nargs="+", default=list(GRID_A))
     parser.add_argument("--grid-b", type=float, nargs="+", default=list(GRID_B))
     parser.add_argument("--grid-c", type=float, nargs="+", default=list(GRID_C))
@@ -165,11 +167,15 @@ def run(args) -> int:
     progress = Progress("abc-study", len(chunks), unit="chunks")
     dones = []
     for ci, chunk in enumerate(chunks):
-        done = _chunks.load_or_compute(
-            folder / f"chunk_{tag}_c{args.chunk}_{ci:02d}.json", config | {"chunk_configs": chunk}, 0,
-            lambda: _compute_chunk(chunk, seeds, P, A, iters, functions),
-            extra_packages=("moocore",), tag="abc-study", on_reuse=progress.skip,
-            validate=_validator(chunk, seeds, functions), sources=uf_study.SOURCES)
+        path = folder / f"chunk_{tag}_c{args.chunk}_{ci:02d}.json"
+        if args.report_only:
+            done = _stored(path, _validator(chunk, seeds, functions))
+        else:
+            done = _chunks.load_or_compute(
+                path, config | {"chunk_configs": chunk}, 0,
+                lambda: _compute_chunk(chunk, seeds, P, A, iters, functions),
+                extra_packages=("moocore",), tag="abc-study", on_reuse=progress.skip,
+                validate=_validator(chunk, seeds, functions), sources=uf_study.SOURCES)
         progress(ci + 1)
         dones.append(done)
         for j, cfg in enumerate(chunk):
@@ -177,6 +183,18 @@ def run(args) -> int:
                                    for k, d in done["runs"].items()}
     _report(args, config, results, folder, tag, _timing(dones), grid)
     return 0
+
+
+def _stored(path: Path, validate) -> dict:
+    """A stored chunk as it is (``--report-only``: structure checked, provenance not)."""
+    from jaxplan import provenance  # noqa: PLC0415
+
+    chunk = provenance.read_json(path)
+    why = "missing" if chunk is None else validate(_chunks.payload_of(chunk)) if isinstance(chunk, dict) else "not an object"
+    if why is not None:
+        raise ValueError(f"--report-only needs the stored chunk {path}, which is {why}: run the same command "
+                         "without --report-only first")
+    return chunk
 
 
 def _timing(dones: list[dict]) -> tuple[float, float, int]:
@@ -203,6 +221,11 @@ def _summarise(results: dict, timing: tuple, functions: list[int]) -> tuple[dict
     M = np.stack([means[n] for n in names])
     top = M >= M.max(0, keepdims=True) - 1e-12  # ties: a win for every tied group
     summary["wins"] = {n: int(top[i].sum()) for i, n in enumerate(names)}
+    samples = {n: {k: results[GROUPS[n]][k]["hv"] for k in functions} for n in names}
+    best = _stats.best_verdicts(samples, functions)
+    summary["best_per_function"] = {str(k): v for k, v in best.items()}
+    summary["significant_wins"] = {n: sum(v["best"] == n and v["significant"] for v in best.values()) for n in names}
+    summary["friedman"] = _stats.friedman(M, [best[k]["counted"] for k in functions])
     gm = {c: np.array([results[c][k]["hv"].mean() for k in functions]) for c in results}
     best = np.max(np.stack(list(gm.values())), axis=0)
     # functions where even the best config has HV < 0.01 (nothing reaches the front's box) are
@@ -284,11 +307,28 @@ def _markdown_groups(args, config: dict, summary: dict, top: np.ndarray, tag: st
         lines.append(f"| UF{k} | " + " | ".join(cells) + " |")
     lines += ["", "Functions won (highest mean HV; a tie counts for every tied group): "
               + ", ".join(f"{n}: {w}" for n, w in wins.items()), ""]
-    g1 = wins[names[0]]
+    lines += _markdown_significance(summary, names, config["functions"])
+    return lines
+
+
+def _markdown_significance(summary: dict, names: list[str], functions: list[int]) -> list[str]:
+    """Significant wins (best group better than each other, rank-sum + Holm) and Friedman ranks."""
+    sig, best, fr = summary["significant_wins"], summary["best_per_function"], summary["friedman"]
+    counted = [k for k in functions if best[str(k)]["counted"]]
+    lines = [f"Significant wins: on each function whose best mean HV is at least {_stats.LOW_HV} ({len(counted)} "
+             f"of {len(functions)}), the group with the best mean wins only if a Wilcoxon rank-sum test puts it above "
+             f"each other group at Holm p < {_stats.ALPHA} (Holm over the other groups): "
+             + ", ".join(f"{n}: {sig[n]}" for n in names) + "; no significant winner on "
+             + (", ".join(f"UF{k}" for k in counted if not best[str(k)]["significant"]) or "none") + ".", "",
+             f"Friedman test of the four groups over the {fr['functions']} counted functions: p = {fr['p']:.3g}; "
+             "mean ranks (1 = best): " + ", ".join(f"{n} {r:.2f}" for n, r in zip(names, fr["mean_rank"])) + ".", ""]
+    g1 = sig[names[0]]
     lines.append(
-        f"The paper's group (0.25, 0.65, 2) wins {g1} of {len(config['functions'])} functions here"
-        + (" - the most, as the paper reports." if g1 == max(wins.values()) else
-           " - NOT the most; at this budget another group wins more functions than the paper's."))
+        f"The paper's group (0.25, 0.65, 2) wins {g1} of {len(counted)} counted functions significantly here"
+        + (" - at least as many as any other group." if g1 == max(sig.values()) else
+           " - NOT the most; at this budget another group wins more functions than the paper's.")
+        + f" By the Friedman test the groups are {'not ' if not fr['p'] < _stats.ALPHA else ''}distinguishable "
+        f"at {_stats.ALPHA}.")
     return lines
 
 

@@ -10,6 +10,12 @@ float32 unless JAX_ENABLE_X64=1; checked against pygmo), handed to pymoo as floa
 against 10,000 true-front points. Per-algorithm JSON under results/uf_comparison/ (pymoo's: one per
 UF function) is reused when it is intact and its config, seed and sources match (resume,
 ``experiments/_chunks.py``); --full runs the CEC 2009 budget (300,000 evaluations, 100 / 100).
+
+Significance (``experiments/_stats.py``): per function, Wilcoxon's rank-sum test of the per-run
+HVs, Holm-corrected over the functions of each pair of algorithms; a function whose best mean HV
+is below 0.01 is reported but not counted; a Friedman test with mean ranks over the counted
+functions. --report-only rewrites the report from the stored runs (the chunks as they are, made
+by whatever code version their provenance names), computing nothing.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments import _args, _chunks, uf_study
+from experiments import _args, _chunks, _stats, uf_study
 from experiments._log import log
 from experiments.uf_study import pymoo_nsga2_runs
 from jaxplan import moo
@@ -39,6 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--num-particles", type=int, default=50, help="swarm / population size")
     parser.add_argument("--archive-size", type=int, default=50)
     parser.add_argument("--algorithms", nargs="+", default=list(ALGS), choices=ALGS)
+    parser.add_argument("--report-only", action="store_true",
+                        help="only rewrite the report from the stored runs (compute nothing)")
     parser.add_argument("--full", action="store_true",
                         help="CEC 2009 protocol: 300,000 evaluations, 100 particles, archive 100")
 
@@ -154,7 +162,9 @@ def run(args) -> int:
               "dtype_pymoo_objective": str(jnp.result_type(float))}
     data = {}
     for alg in args.algorithms:
-        if alg in OURS:
+        if args.report_only:
+            data[alg] = _stored(alg, folder, tag)
+        elif alg in OURS:
             data[alg] = _ours(alg, config, seeds, folder / f"{alg}_{tag}.json", args, iters[alg])
         else:
             data[alg] = _pymoo(config, seeds, folder, tag, args)
@@ -162,17 +172,46 @@ def run(args) -> int:
     return 0
 
 
-def _stats(data: dict, algs: list[str]) -> dict:
+def _stored(alg: str, folder: Path, tag: str) -> dict:
+    """The stored runs of ``alg`` as they are (``--report-only``: no provenance check)."""
+    from jaxplan import provenance  # noqa: PLC0415
+
+    path = folder / (f"{alg}_{tag}.json" if alg in OURS else f"pymoo_nsga2_{tag}.json")
+    data = provenance.read_json(path)
+    if not isinstance(data, dict) or not isinstance(data.get("runs"), dict):
+        raise ValueError(f"--report-only needs the stored runs {path}, which are missing or malformed: "
+                         "run the same command without --report-only first")
+    return data
+
+
+def _made_by(data: dict) -> list[str]:
+    """Which code made the stored runs (git commits from their provenance)."""
+    commits = {}
+    for a, d in data.items():
+        meta = d.get("provenance") or d.get("meta") or {}
+        commits[LABEL[a]] = meta.get("git_commit") or "not recorded"
+    return ["Runs made at git commit(s): " + "; ".join(f"{a}: {c}" for a, c in commits.items()) + ".", ""]
+
+
+def _per_run(data: dict, algs: list[str]) -> dict:
     return {a: {k: {m: np.asarray(data[a]["runs"][str(k)][m], float) for m in ("hv", "igd", "evaluations")}
                 for k in UFS} for a in algs}
 
 
-def _hv_table(stats: dict, algs: list[str]) -> tuple[list[str], list, list]:
-    """HV rows with the rank-sum column; also the functions where R2SMMOPSO is worse / better than pymoo."""
-    from scipy.stats import ranksums  # noqa: PLC0415
+def _counted(stats: dict, algs: list[str]) -> dict:
+    """``{UF: bool}``: False where the best mean HV of any algorithm is below ``_stats.LOW_HV``."""
+    return {k: max(stats[a][k]["hv"].mean() for a in algs) >= _stats.LOW_HV for k in UFS}
 
+
+def _hv_table(stats: dict, algs: list[str]) -> tuple[list[str], list, list]:
+    """HV rows with the R2SMMOPSO-vs-pymoo column (rank-sum, Holm over the functions); also the
+    functions where R2SMMOPSO's mean HV is below / above pymoo's."""
     lines = ["| UF | " + " | ".join(LABEL[a] for a in algs) + " | R2S vs pymoo |", "|---|" + "---|" * (len(algs) + 1)]
     worse, better = [], []
+    vs = None
+    if "r2smmopso" in stats and "pymoo_nsga2" in stats:
+        vs = _stats.rank_sum_verdicts({k: stats["r2smmopso"][k]["hv"] for k in UFS},
+                                      {k: stats["pymoo_nsga2"][k]["hv"] for k in UFS}, _counted(stats, algs))
     for k in UFS:
         means = [stats[a][k]["hv"].mean() for a in algs]
         cells = []
@@ -180,14 +219,38 @@ def _hv_table(stats: dict, algs: list[str]) -> tuple[list[str], list, list]:
             c = f"{mu:.4f} +- {stats[a][k]['hv'].std(ddof=1):.4f}"
             cells.append(f"**{c}**" if mu >= max(means) - 1e-12 else c)
         sign = ""
-        if "r2smmopso" in stats and "pymoo_nsga2" in stats:
-            x, y = stats["r2smmopso"][k]["hv"], stats["pymoo_nsga2"][k]["hv"]
-            p = ranksums(x, y).pvalue
-            sign = "=" if p >= 0.05 else ("+" if x.mean() > y.mean() else "-")
-            if x.mean() != y.mean():
-                (worse if x.mean() < y.mean() else better).append((k, x.mean(), y.mean(), sign))
+        if vs is not None:
+            sign = vs["per_function"][k]["verdict"]
+            x, y = stats["r2smmopso"][k]["hv"].mean(), stats["pymoo_nsga2"][k]["hv"].mean()
+            if x != y and sign != "n/c":
+                (worse if x < y else better).append((k, x, y, sign))
         lines.append(f"| UF{k} | " + " | ".join(cells) + f" | {sign} |")
     return lines, worse, better
+
+
+def _significance(stats: dict, algs: list[str]) -> tuple[list[str], dict]:
+    """R2SMMOPSO against each other algorithm (rank-sum + Holm per function) and the Friedman ranks."""
+    counted = _counted(stats, algs)
+    out: dict = {"not_counted": [k for k in UFS if not counted[k]], "versus": {}}
+    lines = ["", "## Significance", "",
+             "R2SMMOPSO against each algorithm, per function: Wilcoxon rank-sum test of the 20 per-run HVs, "
+             "Holm-corrected over the counted functions of the pair; + R2SMMOPSO larger, - smaller, = no "
+             f"difference at Holm p < {_stats.ALPHA}; n/c: best mean HV below {_stats.LOW_HV} (not counted).", "",
+             "| against | " + " | ".join(f"UF{k}" for k in UFS) + " | + / = / - |", "|---|" + "---|" * 11]
+    ref = {k: stats["r2smmopso"][k]["hv"] for k in UFS} if "r2smmopso" in stats else None
+    for a in algs:
+        if a == "r2smmopso" or ref is None:
+            continue
+        v = _stats.rank_sum_verdicts(ref, {k: stats[a][k]["hv"] for k in UFS}, counted)
+        out["versus"][a] = v
+        lines.append(f"| {LABEL[a]} | " + " | ".join(v["per_function"][k]["verdict"] for k in UFS)
+                     + f" | {v['wins']} / {v['ties']} / {v['losses']} |")
+    fr = _stats.friedman([[stats[a][k]["hv"].mean() for k in UFS] for a in algs], [counted[k] for k in UFS])
+    out["friedman"] = fr
+    lines += ["", f"Friedman test over the {fr['functions']} counted functions (mean HV per function): p = "
+              f"{fr['p']:.3g}; mean ranks (1 = best): "
+              + ", ".join(f"{LABEL[a]} {r:.2f}" for a, r in zip(algs, fr["mean_rank"])) + "."]
+    return lines, out
 
 
 def _igd_table(stats: dict, algs: list[str]) -> list[str]:
@@ -204,9 +267,11 @@ def _igd_table(stats: dict, algs: list[str]) -> list[str]:
 def _versus(worse: list, better: list) -> list[str]:
     if not (worse or better):
         return []
+    n = len(worse) + len(better)
     lines = ["", "## R2SMMOPSO versus pymoo's NSGA-II (mean HV)", "",
-             f"R2SMMOPSO's mean HV is higher on {len(better)} and LOWER on {len(worse)} of 10 "
-             f"functions (equal on {10 - len(better) - len(worse)})."]
+             f"Of the {n} counted functions where the means differ, R2SMMOPSO's mean HV is higher on "
+             f"{len(better)} ({sum(s == '+' for *_, s in better)} significant after Holm) and LOWER on "
+             f"{len(worse)} ({sum(s == '-' for *_, s in worse)} significant)."]
     if worse:
         lines.append("Where ours is worse: " + "; ".join(
             f"UF{k} ({a:.4f} vs {b:.4f}, {'significant' if s == '-' else 'not significant'})"
@@ -233,7 +298,7 @@ def _report(args, config, data, tag) -> None:
     from jaxplan import provenance  # noqa: PLC0415
 
     algs = [a for a in ALGS if a in data]
-    stats = _stats(data, algs)
+    stats = _per_run(data, algs)
     cmd = "jaxplan uf-comparison" + (" --full" if args.full else
                                      f" --evaluations {args.evaluations} --num-particles "
                                      f"{args.num_particles} --archive-size {args.archive_size}") + f" --seeds {args.seeds}"
@@ -250,13 +315,17 @@ def _report(args, config, data, tag) -> None:
         "Evaluations actually used (total over all runs) are in the wall-time table below.", "",
         "HV (higher is better) with PlatEMO's normalisation (reference 1.1 x true front nadir), exact "
         "via `moocore`; mean +- std over seeds. Best mean in bold. The last column compares "
-        "R2SMMOPSO with pymoo's NSGA-II by a Wilcoxon rank-sum test at 5 %: + better, - worse, = no "
-        "significant difference.", ""] + hv_lines
-    lines += _igd_table(stats, algs) + _versus(worse, better) + _wall_table(args, data, stats, algs)
+        "R2SMMOPSO with pymoo's NSGA-II by a Wilcoxon rank-sum test, Holm-corrected over the functions: "
+        f"+ better, - worse, = no significant difference at {_stats.ALPHA}; n/c: best mean HV below "
+        f"{_stats.LOW_HV}, not counted.", ""] + hv_lines
+    sig_lines, sig = _significance(stats, algs)
+    lines += sig_lines + _igd_table(stats, algs) + _versus(worse, better) + _wall_table(args, data, stats, algs)
+    lines += _made_by(data)
     provenance.write_text(args.out / "uf_comparison.md", "\n".join(lines))
     provenance.write_json(args.out / "uf_comparison" / f"summary_{tag}.json", {
         "hv_mean": {a: {k: float(stats[a][k]["hv"].mean()) for k in UFS} for a in algs},
         "igd_mean": {a: {k: float(stats[a][k]["igd"].mean()) for k in UFS} for a in algs},
+        "significance": sig,
         "meta": provenance.metadata(config, seed=0, extra_packages=("moocore", "pymoo"))})
     print("\n".join(lines))
 

@@ -86,6 +86,10 @@ CASES = [
     _in_tmp("cli/fig9-timed-seeds-negative", ["fig9", *LOOP, "--timed-seeds", "-1"], "--timed-seeds", ">= 0"),
     _in_tmp("cli/fig9-md-is-a-folder", ["fig9", "--out", "TMP/out", "--md", "TMP"], "--md", "existing folder"),
     _in_tmp("cli/fig9-archive-0", ["fig9", *LOOP, "--archive", "0"], "--archive", ">= 1"),
+    _in_tmp("cli/uf-comparison-report-only-without-runs", ["uf-comparison", "--out", "TMP", "--report-only"],
+            "--report-only", "stored runs"),
+    _in_tmp("cli/abc-study-report-only-without-chunks", ["abc-study", "--out", "TMP", "--report-only"],
+            "--report-only", "stored chunk"),
     # frozen
     _in_tmp("cli/frozen-optimizer-unknown", ["frozen", *LOOP, "--optimizers", "pso"], "--optimizers", "subset of"),
     _in_tmp("cli/frozen-optimizer-repeated", ["frozen", *LOOP, "--optimizers", "mopso,mopso"], "--optimizers",

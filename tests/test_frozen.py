@@ -58,14 +58,6 @@ def test_hypervolume_two_point_front_by_hand():
     np.testing.assert_allclose(hv[1, 0, 0], 1.1 * 0.1 * 1.1)
 
 
-def test_holm_matches_statsmodels():
-    from statsmodels.stats.multitest import multipletests
-
-    p = np.array([0.01, 0.04, 0.03, 0.2, 0.5])
-    np.testing.assert_allclose(score.holm(p), multipletests(p, method="holm")[1])
-    assert np.isnan(score.holm([np.nan, 0.2])[0]) and score.holm([np.nan, 0.2])[1] == pytest.approx(0.2)
-
-
 def test_paired_test_counts_and_ties():
     t = score.paired_test([1, 2, 3, 4, 5, 6], [0, 0, 0, 0, 0, 7])
     assert (t["wins"], t["losses"], t["ties"]) == (5, 1, 0) and 0 < t["p"] < 1
