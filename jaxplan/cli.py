@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "bench-replan": "experiments.bench_replan",
     "abc-study": "experiments.abc_study",
     "uf-comparison": "experiments.uf_comparison",
+    "readings": "experiments.readings",
     "bench-moo": "experiments.bench_moo",
     "prediction": "experiments.prediction",
     "bench-prediction": "experiments.bench_prediction",

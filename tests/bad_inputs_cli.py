@@ -90,6 +90,12 @@ CASES = [
             "--report-only", "stored runs"),
     _in_tmp("cli/abc-study-report-only-without-chunks", ["abc-study", "--out", "TMP", "--report-only"],
             "--report-only", "stored chunk"),
+    # readings
+    _in_tmp("cli/readings-unknown", ["readings", "--out", "TMP", "--readings", "default,eq15"], "--readings", "subset of"),
+    _in_tmp("cli/readings-repeated", ["readings", "--out", "TMP", "--readings", "eq14,eq14"], "--readings",
+            "without repeats"),
+    _in_tmp("cli/readings-budget-too-small", ["readings", "--out", "TMP", "--evaluations", "60"], "--evaluations",
+            ">= "),
     # frozen
     _in_tmp("cli/frozen-optimizer-unknown", ["frozen", *LOOP, "--optimizers", "pso"], "--optimizers", "subset of"),
     _in_tmp("cli/frozen-optimizer-repeated", ["frozen", *LOOP, "--optimizers", "mopso,mopso"], "--optimizers",
@@ -211,7 +217,7 @@ def _defaults_pass():
     os.chdir(ROOT)
     try:
         for name in ("demo", "plan", "check", "bench-core", "bench-evaluate", "bench-replan", "prediction", "bench-prediction",
-                     "bench-realtime", "table3", "fig8", "fig9", "frozen", "sweep"):
+                     "bench-realtime", "table3", "fig8", "fig9", "frozen", "readings", "sweep"):
             module = cli.COMMANDS[name]
             args = cli.build_parser(name).parse_args([name, *extra.get(name, [])])
             if name == "prediction":
