@@ -96,5 +96,6 @@ def markdown(result: dict, out: str) -> str:
     L += ["Wall time per optimiser and variant (one jitted call over every problem and run; compile apart), "
           f"device {result['provenance']['device'].get('device_kind', '?')} ({result['provenance']['device'].get('processor', '?')}): "
           + "; ".join(f"{k} {v['run_s']:.1f} s (compile {v['compile_s']:.1f} s)" for k, v in t.items()) + ".", "",
-          f"Code: git commit {result['provenance']['git_commit']}.", ""]
+          f"Code: report written at git commit {result['provenance']['git_commit']}; solves made at "
+          f"{', '.join(result.get('solves_made_at', ['?']))}.", ""]
     return "\n".join(L)

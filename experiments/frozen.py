@@ -33,7 +33,8 @@ did earlier changes where the robot is. Here the problems are frozen:
 Writes --out/problems.json (the recorded problems: a chunk, reused when config and sources
 match), --out/solve_<optimizer>_<variant>.json (archives, reused likewise: kill it and rerun,
 nothing is computed twice), --out/results.json (summary, tests, provenance), --out/results.csv
-(one row per problem x method x run), --out/frozen.png (HV box plots) and --md.
+(one row per problem x method x run), --out/frozen.png (HV box plots) and --md. --report-only
+rewrites these from the stored chunks as they are (made by whatever code their provenance names).
 """
 
 from __future__ import annotations
@@ -83,6 +84,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the solve keys")
     p.add_argument("--out", default="results/frozen", help="output folder")
     p.add_argument("--md", default="results/frozen.md", help="markdown summary ('' = none)")
+    p.add_argument("--report-only", action="store_true",
+                   help="only rewrite the report from the stored chunks in --out (compute nothing)")
 
 
 def check_arguments(args) -> dict:
@@ -197,8 +200,11 @@ def _problem_chunk(args, robot) -> tuple[planner.ReplanProblem, list[dict]]:
         return {"meta": meta, "leaves": to_leaves(planner.stack_problems(problems)),
                 "num_obstacles": int(problems[0].forecast.num)}
 
-    chunk = _chunks.load_or_compute(Path(args.out) / "problems.json", config, None, compute, tag="frozen",
-                                    sources=_SOURCES)
+    path = Path(args.out) / "problems.json"
+    if args.report_only:
+        chunk = _stored(path, ("meta", "leaves", "num_obstacles"))
+    else:
+        chunk = _chunks.load_or_compute(path, config, None, compute, tag="frozen", sources=_SOURCES)
     template = _template(args, robot, chunk["num_obstacles"])
     return from_leaves(chunk["leaves"], template, len(chunk["meta"])), chunk["meta"]
 
@@ -279,8 +285,19 @@ def _solve_chunk(name, variant, iterations, problems, digest, args, prog) -> dic
         return {"F": np.asarray(F).tolist(), "V": np.asarray(V).tolist(), "valid": np.asarray(valid).tolist(),
                 "evaluations": np.asarray(evals).tolist(), "compile_s": t1 - t0, "run_s": t2 - t1}
 
+    if args.report_only:
+        return _stored(Path(args.out) / f"solve_{name}_{variant}.json", ("F", "V", "valid", "evaluations"))
     chunk = _chunks.load_or_compute(Path(args.out) / f"solve_{name}_{variant}.json", config, args.seed, compute,
                                     tag="frozen", on_reuse=prog.skip, sources=_SOURCES)
+    return chunk
+
+
+def _stored(path: Path, keys: tuple[str, ...]) -> dict:
+    """A stored chunk as it is (``--report-only``: its keys checked, its provenance not)."""
+    chunk = provenance.read_json(path)
+    if not isinstance(chunk, dict) or any(k not in chunk for k in keys):
+        raise ValueError(f"--report-only needs the stored chunk {path}, which is missing or malformed: run the "
+                         "same command without --report-only first")
     return chunk
 
 
@@ -310,7 +327,9 @@ def run(args) -> int:
             summary[source] = compare(hv[:, sel], solvable[sel], names, list(VARIANTS))
     evals = {f"{n}/{v}": sorted({int(e) for e in np.ravel(chunks[v, n]["evaluations"])}) for v, n in order}
     timing = {f"{n}/{v}": {"compile_s": chunks[v, n]["compile_s"], "run_s": chunks[v, n]["run_s"]} for v, n in order}
+    made = sorted({(c.get("provenance") or {}).get("git_commit") or "not recorded" for c in chunks.values()})
     result = {"command": command_line("frozen", args), "iterations": iters, "evaluations": evals, "timing": timing,
+              "solves_made_at": made,
               "summary": summary, "problems": meta, "loop_config": config_dict(loop_config(args, args.frames)),
               "provenance": provenance.metadata(vars_of(args), args.seed)}
     _write(args, result, hv, solvable, order, meta)

@@ -97,6 +97,8 @@ CASES = [
     _in_tmp("cli/readings-budget-too-small", ["readings", "--out", "TMP", "--evaluations", "60"], "--evaluations",
             ">= "),
     # frozen
+    _in_tmp("cli/frozen-report-only-without-chunks", ["frozen", "--out", "TMP", "--md", "", "--report-only"],
+            "--report-only", "stored chunk"),
     _in_tmp("cli/frozen-optimizer-unknown", ["frozen", *LOOP, "--optimizers", "pso"], "--optimizers", "subset of"),
     _in_tmp("cli/frozen-optimizer-repeated", ["frozen", *LOOP, "--optimizers", "mopso,mopso"], "--optimizers",
             "without repeats"),
