@@ -61,6 +61,9 @@ def test_r2_weightings_match_eq16_numpy_loops():
     assert differ  # the two readings are different rules
 
 
+_step = jax.jit(r2smmopso.step)  # one compile per set of static options (not one per call)
+
+
 def _problem():
     """Two objectives on a box far wider than any move (no clipping)."""
     def fn(x):
@@ -83,10 +86,10 @@ def test_eq14_is_the_sum_of_both_mmopso_strategies():
     st = _state(problem)
 
     def x_after(**kw):
-        return np.asarray(r2smmopso.step(key, st, problem, r2smmopso.Params(mutation_rate=0.0, **kw))[0].x)
+        return np.asarray(_step(key, st, problem, r2smmopso.Params(mutation_rate=0.0, **kw))[0].x)
 
     x, v = np.asarray(st.x), np.asarray(st.velocity)
-    w = float(r2smmopso.step(key, st, problem, r2smmopso.Params())[1].inertia)  # the w the step used
+    w = float(_step(key, st, problem, r2smmopso.Params())[1].inertia)  # the w the step used
     x_pb, x_gb = x_after(p_pbest=1.0), x_after(p_pbest=0.0)  # w v + pbest term; w v + gbest term
     assert np.all(np.abs(x_pb) < 50) and np.all(np.abs(x_gb) < 50)  # nothing clipped
     np.testing.assert_allclose(x_after(velocity_update="eq14"), x_pb + x_gb - x - w * v, rtol=1e-12, atol=1e-12)
@@ -98,13 +101,13 @@ def test_mutation_only_at_initialisation():
     st0 = _state(problem, velocity=False)
     init = r2smmopso.Params(mutation="initialisation", mutation_rate=0.1)
     # iteration 0: every particle is placed by eq. (18), whatever mutation_rate says
-    a = r2smmopso.step(key, st0, problem, init)[0]
-    b = r2smmopso.step(key, st0, problem, r2smmopso.Params(mutation_rate=1.0))[0]
+    a = _step(key, st0, problem, init)[0]
+    b = _step(key, st0, problem, r2smmopso.Params(mutation_rate=1.0))[0]
     np.testing.assert_array_equal(a.x, b.x)
-    assert not np.allclose(a.x, r2smmopso.step(key, st0, problem, r2smmopso.Params(mutation_rate=0.0))[0].x)
+    assert not np.allclose(a.x, _step(key, st0, problem, r2smmopso.Params(mutation_rate=0.0))[0].x)
     # later iterations: never
-    c = r2smmopso.step(key, a, problem, dataclasses.replace(init, mutation_rate=1.0))[0]
-    d = r2smmopso.step(key, a, problem, r2smmopso.Params(mutation_rate=0.0))[0]
+    c = _step(key, a, problem, dataclasses.replace(init, mutation_rate=1.0))[0]
+    d = _step(key, a, problem, r2smmopso.Params(mutation_rate=0.0))[0]
     np.testing.assert_array_equal(c.x, d.x)
 
 
