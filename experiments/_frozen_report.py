@@ -92,6 +92,14 @@ def markdown(result: dict, out: str) -> str:
             continue
         L += [f"## {_SOURCE_TEXT[key]} ({s['solvable']} of {s['problems']} with a feasible front)", ""]
         L += _table(s, variants) + [""]
+    ch = result["summary"].get("chosen")
+    if ch:
+        L += ["## The plan each optimiser would execute", "",
+              "The archive member the loop's rule picks (`planner.choose`: normalised, nearest the ideal point), "
+              "per problem the median over runs, then the median over the problems with a feasible front:", "",
+              "| optimiser / variant | S1 (s) | S2 (J) | S3 (rad/s³) | problems |", "|---|---|---|---|---|"]
+        L += [f"| {k} | {v['S1_s']:.2f} | {v['S2_J']:.2f} | {v['S3']:.2f} | {v['problems']} |" for k, v in ch.items()]
+        L += [""]
     t = result["timing"]
     L += ["Wall time per optimiser and variant (one jitted call over every problem and run; compile apart), "
           f"device {result['provenance']['device'].get('device_kind', '?')} ({result['provenance']['device'].get('processor', '?')}): "

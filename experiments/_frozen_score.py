@@ -25,7 +25,7 @@ import numpy as np
 from experiments._stats import holm
 from jaxplan import moo
 
-__all__ = ["REF", "normalised_hypervolumes", "paired_test", "compare"]
+__all__ = ["REF", "normalised_hypervolumes", "chosen_objectives", "paired_test", "compare"]
 
 REF = 1.1  # reference point of the normalised objectives (each)
 
@@ -69,6 +69,29 @@ def normalised_hypervolumes(F, V, valid):
             for r in range(R):
                 hv[m, n, r] = moo.hypervolume_host((F[m, n, r] - lo) / span, ref, ok[m, n, r])
     return hv, solvable
+
+
+def chosen_objectives(F, V, valid):
+    """The objectives of the plan each run would execute: the feasible archive member nearest the
+    ideal point by the loop's rule (``jaxplan.planner.choose``: objectives normalised over the
+    run's feasible members, smallest max), a numpy mirror.
+
+    Args:
+        F: ``(..., A, 3)``. V: ``(..., A)``. valid: ``(..., A)``.
+
+    Returns:
+        ``(..., 3)``, NaN where a run has no feasible member.
+    """
+    F, V, valid = np.asarray(F, float), np.asarray(V, float), np.asarray(valid, bool)
+    ok = valid & (V <= 0) & np.all(np.isfinite(F), axis=-1)
+    lo = np.min(np.where(ok[..., None], F, np.inf), axis=-2, keepdims=True)
+    hi = np.max(np.where(ok[..., None], F, -np.inf), axis=-2, keepdims=True)
+    lo = np.where(np.isfinite(lo), lo, 0.0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    score = np.where(ok, np.max((np.where(ok[..., None], F, lo) - lo) / span, axis=-1), np.inf)
+    i = np.argmin(score, axis=-1)
+    out = np.take_along_axis(F, i[..., None, None], axis=-2)[..., 0, :]
+    return np.where(np.any(ok, axis=-1)[..., None], out, np.nan)
 
 
 def paired_test(a, b) -> dict:

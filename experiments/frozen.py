@@ -45,6 +45,7 @@ import dataclasses
 import io
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import jaxplan  # noqa: F401  (sets XLA flags before jax)
@@ -53,7 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments import _args, _chunks
-from experiments._frozen_score import compare, normalised_hypervolumes
+from experiments._frozen_score import chosen_objectives, compare, normalised_hypervolumes
 from experiments._log import Progress, log
 from experiments._loop_study import command_line, config_dict, start
 from jaxplan import moo, planner, provenance, realtime, scenarios
@@ -318,9 +319,10 @@ def run(args) -> int:
             chunks[variant, name] = _solve_chunk(name, variant, iters[name], problems, digest, args, prog)
             prog(len(chunks))
     order = [(v, n) for v in VARIANTS for n in names]
-    hv, solvable = normalised_hypervolumes(*(np.stack([np.asarray(chunks[k][f], float if f != "valid" else bool)
-                                                        for k in order]) for f in ("F", "V", "valid")))
-    summary = {"all": compare(hv, solvable, names, list(VARIANTS))}
+    arrays = [np.stack([np.asarray(chunks[k][f], float if f != "valid" else bool) for k in order])
+              for f in ("F", "V", "valid")]
+    hv, solvable = normalised_hypervolumes(*arrays)
+    summary = {"all": compare(hv, solvable, names, list(VARIANTS)), "chosen": _chosen(arrays, solvable, order)}
     for source in SOURCES:
         sel = np.array([m["source"] == source for m in meta])
         if sel.any():
@@ -338,6 +340,21 @@ def run(args) -> int:
             print(f"{variant:9s} {n:10s} HV {s['hv_mean']:.3f} ± {s['hv_std']:.3f}  rank {s['mean_rank']:.2f}  "
                   f"zero-HV runs {s['zero_hv_runs']}/{s['runs']}")
     return 0
+
+
+def _chosen(arrays, solvable, order) -> dict:
+    """Per method, the median over the solvable problems of the per-problem median (over runs) of
+    the chosen plan's S1, S2, S3 (runs without a feasible member left out)."""
+    C = chosen_objectives(*arrays)[:, solvable]  # (M, n, R, 3)
+    out = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a problem no run of a method solved: NaN
+        per_problem = np.nanmedian(C, axis=2)  # (M, n, 3)
+        for m, (variant, name) in enumerate(order):
+            med = np.nanmedian(per_problem[m], axis=0)
+            out[f"{name}/{variant}"] = {"S1_s": float(med[0]), "S2_J": float(med[1]), "S3": float(med[2]),
+                                        "problems": int(np.sum(np.all(np.isfinite(per_problem[m]), axis=-1)))}
+    return out
 
 
 def vars_of(args) -> dict:

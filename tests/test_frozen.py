@@ -98,3 +98,18 @@ def test_stored_problems_round_trip(robot):
     assert back.robot is p3.robot and back.num_segments == p3.num_segments
     with pytest.raises(ValueError, match="leaves"):
         frozen.from_leaves(frozen.to_leaves(stacked)[:-1], p3, 2)
+
+
+def test_chosen_objectives_mirror_planner_choose():
+    """The numpy mirror picks the member :func:`jaxplan.planner.choose` picks, run by run."""
+    rng = np.random.default_rng(5)
+    F = rng.uniform(0, 10, (6, 8, 3))
+    V = np.where(rng.uniform(size=(6, 8)) < 0.4, 0.3, 0.0)
+    valid = rng.uniform(size=(6, 8)) < 0.9
+    V[5] = 1.0  # a run with nothing feasible
+    got = score.chosen_objectives(F, V, valid)
+    for r in range(5):
+        i, any_ok = planner.choose(jnp.asarray(F[r]), jnp.asarray(V[r]), jnp.asarray(valid[r]))
+        assert bool(any_ok)
+        np.testing.assert_array_equal(got[r], F[r, int(i)])
+    assert np.all(np.isnan(got[5]))
