@@ -1,12 +1,16 @@
-"""R2SMMOPSO vs MMOPSO, MOPSO, our NSGA-II and pymoo's NSGA-II on UF1-UF10: HV, IGD, wall time.
+"""R2SMMOPSO vs MMOPSO, MOPSO, our NSGA-II and pymoo's NSGA-II (with a JAX and with a numpy
+objective) on UF1-UF10: HV, IGD, wall time.
 
 Every algorithm gets the same evaluation budget per run (default 5,000, chosen for 2 heavily
 shared CPU cores), the same final-set size
 (50 particles / population, archive 50) and the same 20 seeds. Our four run as one jitted,
 vmapped batch per objective count (functions x seeds; float32); pymoo's NSGA-II (pop 50, its
 default SBX eta 15 / p 0.9 and PM eta 20, duplicate elimination on) runs the 200 runs one after
-another on the host, its objective being the same UF functions (jitted JAX in JAX's default float:
-float32 unless JAX_ENABLE_X64=1; checked against pygmo), handed to pymoo as float64 arrays. HV uses PlatEMO's normalisation (reference 1.1 x the true front's nadir), IGD is
+another on the host, twice: ``pymoo_nsga2`` with the same UF functions as its objective (jitted
+JAX in JAX's default float: float32 unless JAX_ENABLE_X64=1; checked against pygmo), handed to
+pymoo as float64 arrays, and ``pymoo_nsga2_numpy`` with a plain vectorised numpy port of them
+(``experiments/_numpy_uf.py``, float64, checked against pygmo): the peer as a user without JAX
+would run it. HV uses PlatEMO's normalisation (reference 1.1 x the true front's nadir), IGD is
 against 10,000 true-front points. Per-algorithm JSON under results/uf_comparison/ (pymoo's: one per
 UF function) is reused when it is intact and its config, seed and sources match (resume,
 ``experiments/_chunks.py``); --full runs the CEC 2009 budget (300,000 evaluations, 100 / 100).
@@ -15,7 +19,8 @@ Significance (``experiments/_stats.py``): per function, Wilcoxon's rank-sum test
 HVs, Holm-corrected over the functions of each pair of algorithms; a function whose best mean HV
 is below 0.01 is reported but not counted; a Friedman test with mean ranks over the counted
 functions. --report-only rewrites the report from the stored runs (the chunks as they are, made
-by whatever code version their provenance names), computing nothing.
+by whatever code version their provenance names), computing nothing; an algorithm without stored
+runs is left out of it, with a note.
 """
 
 from __future__ import annotations
@@ -29,12 +34,14 @@ import numpy as np
 
 from experiments import _args, _chunks, _stats, uf_study
 from experiments._log import log
-from experiments.uf_study import pymoo_nsga2_runs
 from jaxplan import moo
 
 OURS = tuple(moo.OPTIMIZERS)
-ALGS = OURS + ("pymoo_nsga2",)
-LABEL = {**moo.LABELS, "nsga2": f"{moo.LABELS['nsga2']} (ours)", "pymoo_nsga2": "NSGA-II (pymoo)"}
+PYMOO = {"pymoo_nsga2": (uf_study.pymoo_nsga2_runs, uf_study.SOURCES),  # runner, its chunks' sources
+         "pymoo_nsga2_numpy": (uf_study.pymoo_nsga2_numpy_runs, uf_study.NUMPY_SOURCES)}
+ALGS = OURS + tuple(PYMOO)
+LABEL = {**moo.LABELS, "nsga2": f"{moo.LABELS['nsga2']} (ours)", "pymoo_nsga2": "NSGA-II (pymoo)",
+         "pymoo_nsga2_numpy": "NSGA-II (pymoo, numpy UF)"}
 UFS = range(1, 11)
 
 
@@ -67,8 +74,9 @@ def check_arguments(args) -> dict[str, int]:
         _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
     P, A = args.num_particles, args.archive_size
     iters = {a: uf_study.iterations(a, args.evaluations, P, A) for a in args.algorithms if a in OURS}
-    if "pymoo_nsga2" in args.algorithms and args.evaluations < 2 * P:
-        raise ValueError(f"--evaluations must be an integer >= {2 * P} for pymoo_nsga2 with --num-particles "
+    pymoo = [a for a in PYMOO if a in args.algorithms]
+    if pymoo and args.evaluations < 2 * P:
+        raise ValueError(f"--evaluations must be an integer >= {2 * P} for {pymoo[0]} with --num-particles "
                          f"{P} (two populations), got {args.evaluations}")
     _args.out_dir("--out", args.out)
     _args.out_dir("--out", Path(args.out) / "uf_comparison")
@@ -125,24 +133,29 @@ def _ours(alg: str, config: dict, seeds: list[int], path: Path, args, iters: int
     return done
 
 
-def _pymoo(config: dict, seeds: list[int], folder: Path, tag: str, args) -> dict:
-    """pymoo's NSGA-II, one chunk per UF function; the assembled record is written beside them."""
+def _pymoo(alg: str, config: dict, seeds: list[int], folder: Path, tag: str, args) -> dict:
+    """pymoo's NSGA-II (``alg`` in :data:`PYMOO`), one chunk per UF function; the assembled record is
+    written beside them."""
     from jaxplan import provenance  # noqa: PLC0415
 
+    runner, sources = PYMOO[alg]
+    if alg == "pymoo_nsga2_numpy":  # float64 whatever JAX's default float
+        config = {**{k: v for k, v in config.items() if k != "dtype_pymoo_objective"}, "objective": "numpy float64"}
+
     def compute(k: int) -> dict:
-        hv, ig, ev, wall = pymoo_nsga2_runs(k, seeds, args.evaluations, args.num_particles)
-        log("uf-comparison", f"pymoo UF{k} {wall:.0f}s")
+        hv, ig, ev, wall = runner(k, seeds, args.evaluations, args.num_particles)
+        log("uf-comparison", f"{alg} UF{k} {wall:.0f}s")
         return {"hv": hv, "igd": ig, "evaluations": ev, "run_s": wall}
 
-    done = {"algorithm": "pymoo_nsga2", "runs": {}, "timing": {}}
+    done = {"algorithm": alg, "runs": {}, "timing": {}}
     for k in UFS:
-        r = _chunks.load_or_compute(folder / f"pymoo_nsga2_{tag}" / f"uf{k}.json", {**config, "uf": k}, 0,
+        r = _chunks.load_or_compute(folder / f"{alg}_{tag}" / f"uf{k}.json", {**config, "uf": k}, 0,
                                     lambda: compute(k), extra_packages=("moocore", "pymoo"), tag="uf-comparison",
-                                    validate=_runs_validator(seeds, nested=False), sources=uf_study.SOURCES)
+                                    validate=_runs_validator(seeds, nested=False), sources=sources)
         done["runs"][str(k)] = {m: r[m] for m in ("hv", "igd", "evaluations")}
         done["timing"][str(k)] = {"run_s": r["run_s"]}
     done["meta"] = provenance.metadata(config, seed=0, extra_packages=("moocore", "pymoo"))
-    provenance.write_json(folder / f"pymoo_nsga2_{tag}.json", done)
+    provenance.write_json(folder / f"{alg}_{tag}.json", done)
     return done
 
 
@@ -160,28 +173,42 @@ def run(args) -> int:
     config = {"evaluations": args.evaluations, "num_particles": P, "archive_size": A,
               "seeds": args.seeds, "dtype_ours": "float32",
               "dtype_pymoo_objective": str(jnp.result_type(float))}
-    data = {}
-    for alg in args.algorithms:
-        if args.report_only:
-            data[alg] = _stored(alg, folder, tag)
-        elif alg in OURS:
-            data[alg] = _ours(alg, config, seeds, folder / f"{alg}_{tag}.json", args, iters[alg])
-        else:
-            data[alg] = _pymoo(config, seeds, folder, tag, args)
-    _report(args, config, data, tag)
+    missing = []
+    if args.report_only:
+        data, missing = _stored_all(args.algorithms, folder, tag)
+    else:
+        data = {alg: (_ours(alg, config, seeds, folder / f"{alg}_{tag}.json", args, iters[alg]) if alg in OURS
+                      else _pymoo(alg, config, seeds, folder, tag, args)) for alg in args.algorithms}
+    _report(args, config, data, tag, missing)
     return 0
 
 
-def _stored(alg: str, folder: Path, tag: str) -> dict:
-    """The stored runs of ``alg`` as they are (``--report-only``: no provenance check)."""
+def _stored(alg: str, folder: Path, tag: str) -> dict | None:
+    """The stored runs of ``alg`` as they are (``--report-only``: no provenance check); None if
+    there are none."""
     from jaxplan import provenance  # noqa: PLC0415
 
-    path = folder / (f"{alg}_{tag}.json" if alg in OURS else f"pymoo_nsga2_{tag}.json")
+    path = folder / f"{alg}_{tag}.json"
     data = provenance.read_json(path)
+    if data is None:
+        return None
     if not isinstance(data, dict) or not isinstance(data.get("runs"), dict):
-        raise ValueError(f"--report-only needs the stored runs {path}, which are missing or malformed: "
+        raise ValueError(f"--report-only needs the stored runs {path}, which are malformed: "
                          "run the same command without --report-only first")
     return data
+
+
+def _stored_all(algs: list[str], folder: Path, tag: str) -> tuple[dict, list[str]]:
+    """:func:`_stored` of each of ``algs`` and the algorithms without stored runs, which are left
+    out (logged, and named in the report); none with stored runs is an error."""
+    data = {alg: _stored(alg, folder, tag) for alg in algs}
+    missing = [a for a, d in data.items() if d is None]
+    if len(missing) == len(algs):
+        raise ValueError(f"--report-only needs the stored runs {folder}/<algorithm>_{tag}.json, which are "
+                         "missing: run the same command without --report-only first")
+    for a in missing:
+        log("uf-comparison", f"{folder}/{a}_{tag}.json is missing: {a} is left out of the report")
+    return {a: d for a, d in data.items() if d is not None}, missing
 
 
 def _made_by(data: dict) -> list[str]:
@@ -203,15 +230,20 @@ def _counted(stats: dict, algs: list[str]) -> dict:
     return {k: max(stats[a][k]["hv"].mean() for a in algs) >= _stats.LOW_HV for k in UFS}
 
 
+def _pymoo_ref(algs: list[str]) -> str | None:
+    """The pymoo column R2SMMOPSO is compared with: ``pymoo_nsga2`` if present, else the numpy one."""
+    return next((a for a in PYMOO if a in algs), None)
+
+
 def _hv_table(stats: dict, algs: list[str]) -> tuple[list[str], list, list]:
-    """HV rows with the R2SMMOPSO-vs-pymoo column (rank-sum, Holm over the functions); also the
-    functions where R2SMMOPSO's mean HV is below / above pymoo's."""
+    """HV rows with the R2SMMOPSO-vs-pymoo column (:func:`_pymoo_ref`; rank-sum, Holm over the
+    functions); also the functions where R2SMMOPSO's mean HV is below / above pymoo's."""
     lines = ["| UF | " + " | ".join(LABEL[a] for a in algs) + " | R2S vs pymoo |", "|---|" + "---|" * (len(algs) + 1)]
     worse, better = [], []
-    vs = None
-    if "r2smmopso" in stats and "pymoo_nsga2" in stats:
+    vs, ref = None, _pymoo_ref(algs)
+    if "r2smmopso" in stats and ref is not None:
         vs = _stats.rank_sum_verdicts({k: stats["r2smmopso"][k]["hv"] for k in UFS},
-                                      {k: stats["pymoo_nsga2"][k]["hv"] for k in UFS}, _counted(stats, algs))
+                                      {k: stats[ref][k]["hv"] for k in UFS}, _counted(stats, algs))
     for k in UFS:
         means = [stats[a][k]["hv"].mean() for a in algs]
         cells = []
@@ -221,7 +253,7 @@ def _hv_table(stats: dict, algs: list[str]) -> tuple[list[str], list, list]:
         sign = ""
         if vs is not None:
             sign = vs["per_function"][k]["verdict"]
-            x, y = stats["r2smmopso"][k]["hv"].mean(), stats["pymoo_nsga2"][k]["hv"].mean()
+            x, y = stats["r2smmopso"][k]["hv"].mean(), stats[ref][k]["hv"].mean()
             if x != y and sign != "n/c":
                 (worse if x < y else better).append((k, x, y, sign))
         lines.append(f"| UF{k} | " + " | ".join(cells) + f" | {sign} |")
@@ -264,11 +296,11 @@ def _igd_table(stats: dict, algs: list[str]) -> list[str]:
     return lines
 
 
-def _versus(worse: list, better: list) -> list[str]:
+def _versus(worse: list, better: list, ref: str | None) -> list[str]:
     if not (worse or better):
         return []
     n = len(worse) + len(better)
-    lines = ["", "## R2SMMOPSO versus pymoo's NSGA-II (mean HV)", "",
+    lines = ["", f"## R2SMMOPSO versus {LABEL[ref]}: mean HV", "",
              f"Of the {n} counted functions where the means differ, R2SMMOPSO's mean HV is higher on "
              f"{len(better)} ({sum(s == '+' for *_, s in better)} significant after Holm) and LOWER on "
              f"{len(worse)} ({sum(s == '-' for *_, s in worse)} significant)."]
@@ -294,7 +326,20 @@ def _wall_table(args, data: dict, stats: dict, algs: list[str]) -> list[str]:
                     "`experiments/bench_moo.py` measures the UF1 ratio in one run.", ""]
 
 
-def _report(args, config, data, tag) -> None:
+def _objectives(config: dict, data: dict, algs: list[str]) -> str:
+    """One sentence per pymoo column in ``algs``: what its objective is."""
+    dtype = (data.get("pymoo_nsga2", {}).get("meta", {}).get("config", {}).get("dtype_pymoo_objective")
+             or config["dtype_pymoo_objective"])
+    said = {"pymoo_nsga2": f"{LABEL['pymoo_nsga2']}: its objective is our jitted JAX UF functions in {dtype} "
+                           "(`jax.jit(jax.vmap(uf(k).fn))`), called once per generation and handed to pymoo as "
+                           "float64. ",
+            "pymoo_nsga2_numpy": f"{LABEL['pymoo_nsga2_numpy']}: its objective is a plain vectorised numpy port of "
+                                 "UF1-UF10 in float64 (`experiments/_numpy_uf.py`, checked against pygmo), called "
+                                 "once per generation: no JAX in its loop. "}
+    return "".join(said[a] for a in PYMOO if a in algs)
+
+
+def _report(args, config, data, tag, missing=()) -> None:
     from jaxplan import provenance  # noqa: PLC0415
 
     algs = [a for a in ALGS if a in data]
@@ -306,20 +351,24 @@ def _report(args, config, data, tag) -> None:
     lines = [
         "# UF1-UF10: R2SMMOPSO versus MMOPSO, MOPSO, NSGA-II (ours) and NSGA-II (pymoo)", "",
         f"Produced by `{cmd}` (`experiments/uf_comparison.py`); raw per-seed numbers and provenance "
-        f"in `results/uf_comparison/*_{tag}.json`.", "",
+        f"in `results/uf_comparison/*_{tag}.json`.", ""] + ([
+            "Left out (no stored runs for this budget; `--report-only` computes nothing): "
+            + ", ".join(LABEL[a] for a in missing) + ".", ""] if missing else []) + [
         f"**Budget used**: at most {config['evaluations']:,} evaluations per run, "
         f"{config['num_particles']} particles / population, archive {config['archive_size']}, "
         f"{config['seeds']} seeds, n = 30. Not the CEC 2009 protocol's 300,000 (use `--full`). "
-        "Our algorithms run in float32 as one vmapped batch; pymoo one run after another, its objective "
-        f"the same jitted JAX UF functions in {config['dtype_pymoo_objective']}. "
-        "Evaluations actually used (total over all runs) are in the wall-time table below.", "",
+        "Our algorithms run in float32 as one vmapped batch; pymoo one run after another. "
+        + _objectives(config, data, algs)
+        + "Evaluations actually used (total over all runs) are in the wall-time table below.", "",
         "HV (higher is better) with PlatEMO's normalisation (reference 1.1 x true front nadir), exact "
         "via `moocore`; mean +- std over seeds. Best mean in bold. The last column compares "
-        "R2SMMOPSO with pymoo's NSGA-II by a Wilcoxon rank-sum test, Holm-corrected over the functions: "
+        f"R2SMMOPSO with {LABEL.get(_pymoo_ref(algs), 'pymoo')} by a Wilcoxon rank-sum test, Holm-corrected "
+        "over the functions: "
         f"+ better, - worse, = no significant difference at {_stats.ALPHA}; n/c: best mean HV below "
         f"{_stats.LOW_HV}, not counted.", ""] + hv_lines
     sig_lines, sig = _significance(stats, algs)
-    lines += sig_lines + _igd_table(stats, algs) + _versus(worse, better) + _wall_table(args, data, stats, algs)
+    lines += sig_lines + _igd_table(stats, algs) + _versus(worse, better, _pymoo_ref(algs))
+    lines += _wall_table(args, data, stats, algs)
     lines += _made_by(data)
     provenance.write_text(args.out / "uf_comparison.md", "\n".join(lines))
     provenance.write_json(args.out / "uf_comparison" / f"summary_{tag}.json", {

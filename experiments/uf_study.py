@@ -6,7 +6,9 @@ scores the final archives on the host with the PlatEMO HV normalisation (:func:`
 IGD against :func:`jaxplan.moo.uf_front`. Several configs (:func:`run_configs`) run one after
 another through the same compiled call, so a config's numbers do not depend on which configs
 share its chunk (a vmap over configs would change the batch width, and XLA's floating-point
-results with it). pymoo's NSGA-II runs on the host (:func:`pymoo_nsga2_runs`).
+results with it). pymoo's NSGA-II runs on the host, its objective our jitted JAX UF functions
+(:func:`pymoo_nsga2_runs`) or a plain numpy port of them (:func:`pymoo_nsga2_numpy_runs`,
+``experiments/_numpy_uf.py``); both share one runner and one scoring path.
 
 This module is the computing code of the UF studies' chunks: its digest is part of every chunk
 (``experiments/_chunks.py``, ``sources``), so changing it invalidates them.
@@ -22,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from experiments import _numpy_uf
 from jaxplan import moo
 from jaxplan.moo import hypervolume_host, uf_family, uf_front
 
@@ -29,6 +32,7 @@ GROUPS = {2: tuple(range(1, 8)), 3: (8, 9, 10)}
 UFS = tuple(range(1, 11))
 FRONT_POINTS = 10_000
 SOURCES = (__file__,)  # the chunks' computing code (its digest goes into every chunk)
+NUMPY_SOURCES = SOURCES + (_numpy_uf.__file__,)  # ... of the chunks of pymoo_nsga2_numpy_runs
 
 
 def groups(functions=UFS) -> dict[int, tuple[int, ...]]:
@@ -160,30 +164,49 @@ def run_configs(module: Any, configs: list, seeds, **kwargs):
     return stacked, timing
 
 
-def pymoo_nsga2_runs(k: int, seeds, evaluations: int, pop: int):
-    """pymoo NSGA-II on UFk for each seed -> (hv, igd, evaluations, wall seconds)."""
+def _pymoo_minimize(k: int, seeds, evaluations: int, pop: int, objective, lo, hi, num_objectives: int):
+    """pymoo NSGA-II (pop ``pop``, its defaults) on UFk for each seed, ``objective(X (N, n) float64)
+    -> F (N, m) float64`` called once per generation; each final set scored by :func:`platemo_hv`
+    and :func:`igd_host`. Returns (hv, igd, evaluations, wall seconds of the optimiser runs only)."""
     from pymoo.algorithms.moo.nsga2 import NSGA2  # noqa: PLC0415
     from pymoo.core.problem import Problem as PymooProblem  # noqa: PLC0415
     from pymoo.optimize import minimize  # noqa: PLC0415
 
-    p = moo.uf(k)
-    f = jax.jit(jax.vmap(p.fn))
-    lo, hi = np.asarray(p.lower), np.asarray(p.upper)
-
     class UF(PymooProblem):
         def __init__(self):
-            super().__init__(n_var=len(lo), n_obj=p.num_objectives, xl=lo, xu=hi)
+            super().__init__(n_var=len(lo), n_obj=num_objectives, xl=lo, xu=hi, elementwise=False)
 
         def _evaluate(self, x, out, *args, **kwargs):
-            out["F"] = np.asarray(f(jnp.asarray(x, p.lower.dtype)), np.float64)
+            out["F"] = objective(x)
 
-    f(jnp.asarray(np.tile(lo, (pop, 1))))  # compile the objective outside the timing
-    hv, ig, ev = [], [], []
-    t0 = time.perf_counter()
+    front(k)  # the true front for IGD, outside the timing
+    hv, ig, ev, wall = [], [], [], 0.0
     for s in seeds:
+        t0 = time.perf_counter()
         res = minimize(UF(), NSGA2(pop_size=pop), ("n_eval", evaluations), seed=int(s), verbose=False)
+        wall += time.perf_counter() - t0
         F = np.atleast_2d(res.F)
         hv.append(platemo_hv(F, k))
         ig.append(igd_host(F, k))
         ev.append(int(res.algorithm.evaluator.n_eval))
-    return hv, ig, ev, time.perf_counter() - t0
+    return hv, ig, ev, wall
+
+
+def pymoo_nsga2_runs(k: int, seeds, evaluations: int, pop: int):
+    """pymoo NSGA-II on UFk for each seed, its objective jaxplan's UFk (``jax.jit(jax.vmap)``, JAX's
+    default float) handed to pymoo as float64 -> (hv, igd, evaluations, wall seconds)."""
+    p = moo.uf(k)
+    f = jax.jit(jax.vmap(p.fn))
+    lo, hi = np.asarray(p.lower), np.asarray(p.upper)
+    f(jnp.asarray(np.tile(lo, (pop, 1))))  # compile the objective outside the timing
+    return _pymoo_minimize(k, seeds, evaluations, pop,
+                           lambda x: np.asarray(f(jnp.asarray(x, p.lower.dtype)), np.float64),
+                           lo, hi, p.num_objectives)
+
+
+def pymoo_nsga2_numpy_runs(k: int, seeds, evaluations: int, pop: int):
+    """:func:`pymoo_nsga2_runs` with the plain numpy UFk (``experiments/_numpy_uf.py``, float64)
+    as the objective: no JAX in the loop."""
+    lo, hi = _numpy_uf.bounds(k)
+    return _pymoo_minimize(k, seeds, evaluations, pop, functools.partial(_numpy_uf.evaluate, k),
+                           lo, hi, _numpy_uf.num_objectives(k))
