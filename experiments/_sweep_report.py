@@ -86,6 +86,8 @@ def scenario_row(index: int, trace, sc, rep: dict, robot, cfg) -> dict:
         "min_distance_m": rep["min_distance"], "within_limits": rep["within_limits"],
         "replans": counts["replans"], "fallbacks": counts["fallbacks"],
         "fallback_frames": int(fb_active.sum()), "triggered_frames": counts["triggered_frames"],
+        # re-plans that waited a frame for a slot (--batch-mode compact; 0 otherwise)
+        "deferred_frames": int(np.sum(f.deferred)) if getattr(f, "deferred", None) is not None else 0,
         "stopped_at_end": bool(fb_active[-1]),
         "reason": _reason(rep, fb_active, f, cfg.frame_rate, arrived, in_time, leaves),
     }
@@ -133,7 +135,8 @@ def summarise(rows: list[dict], cfg) -> dict:
         "min_distance_m": _quantiles(r["min_distance_m"] for r in rows),
         "arrival_ratio": _quantiles(r["arrival_ratio"] for r in rows),
         "per_scenario_mean": {k: float(np.mean([r[k] for r in rows])) for k in
-                              ("replans", "fallbacks", "fallback_frames", "triggered_frames")},
+                              ("replans", "fallbacks", "fallback_frames", "triggered_frames",
+                               "deferred_frames")},
         "reasons": {why: sum(1 for r in rows if r["reason"] == why) for why in sorted({r["reason"] for r in rows})},
         "deadline_rule": "arrival <= max(2 x nominal, leave time + nominal), nominal = rest-to-rest at 0.5 x limits",
     }
@@ -153,7 +156,7 @@ def speed(chunks: list[dict]) -> dict:
 COLUMNS = ("index", "obstacles", "nominal_s", "arrived", "arrival_s", "arrival_ratio", "deadline_s",
            "arrived_in_time", "obstacles_leave", "leave_s", "contacts", "cause", "robot_caused_contacts",
            "obstacle_caused_contacts", "robot_caused_onsets", "max_approach_speed", "first_contact_t", "min_distance_m",
-           "within_limits", "replans", "fallbacks", "fallback_frames", "triggered_frames",
+           "within_limits", "replans", "fallbacks", "fallback_frames", "triggered_frames", "deferred_frames",
            "stopped_at_end", "reason")
 
 

@@ -1,7 +1,9 @@
 """Random scenarios through the closed loop, every run checked in MuJoCo: how often is it safe?
 
   jaxplan sweep --scenarios N --seed S --out DIR [--frames F] [--particles P] [--iterations I]
-                [--chunk C] [--batch-mode map|vmap] [--workers W] [--sim-rate HZ]
+                [--chunk C] [--batch-mode map|vmap|compact] [--bucket M] [--devices D]
+                [--workers W] [--sim-rate HZ]
+                [--coordinator HOST:PORT --num-processes N --process-id I]
 
 Scenario i of seed S is jaxplan.scenarios.sample(fold_in(PRNGKey(S), i), 1): random start and
 goal, 1-3 obstacles crossing the nominal path (motion models line, min_jerk_reach, sinusoidal,
@@ -24,6 +26,13 @@ or computed twice; results do not depend on --chunk). Then DIR gets:
   scenarios.csv    one row per scenario, with the outcome and the reason when a run failed
   clearance_cdf.png, arrival_ratio.png, outcomes.png   the same as pictures
   provenance.json  config, seed, versions, device, git commit
+
+--batch-mode compact runs a chunk in lock-step and gives the optimiser only to the scenarios
+that need it, at most --bucket per frame (the rest wait a frame: deferred_frames per scenario);
+--devices D shards each chunk over D local devices (jax.shard_map). Several processes or hosts
+(jax.distributed): start the same command in each with --coordinator (process 0's HOST:PORT),
+--num-processes N and its --process-id; each runs every N-th chunk into the shared DIR, process 0
+waits for all and writes the summary (byte-identical to a one-process run).
 """
 
 from __future__ import annotations
@@ -44,7 +53,7 @@ import numpy as np
 from experiments import _args, _chunks, _sweep_report
 from experiments._log import Progress, log
 from experiments._loop_study import enable_compile_cache
-from jaxplan import metrics, provenance, realtime, scenarios, sim
+from jaxplan import provenance, realtime, scenarios, sim
 from jaxplan.robot import irb120
 
 FRAME_RATE = 30.0
@@ -78,7 +87,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a re-plan's latency budget in camera frames (Config.replan_latency_frames; default 1)")
     p.add_argument("--batch-mode", default="map", choices=realtime.BATCH_MODES,
                    help="how a chunk runs its scenarios: map (one after another; re-plans only when "
-                        "triggered) or vmap (lock-step; best on a GPU)")
+                        "triggered), vmap (lock-step, every frame runs the optimiser) or compact (lock-step, "
+                        "only the triggered scenarios re-plan, --bucket of them per frame; for a GPU)")
+    p.add_argument("--bucket", type=int, default=None,
+                   help="compact mode: re-plan slots per frame and chunk (default: a quarter of the chunk)")
+    p.add_argument("--devices", type=int, default=1,
+                   help="shard each chunk's scenarios over this many of jax.devices() (default 1; "
+                        "--chunk must be a multiple)")
+    p.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="several processes (hosts): process 0's address for jax.distributed; each process "
+                        "runs the chunks j with j %% num-processes == process-id, process 0 merges")
+    p.add_argument("--num-processes", type=int, default=1, help="processes of a multi-host sweep (default 1)")
+    p.add_argument("--process-id", type=int, default=0, help="this process's index in [0, --num-processes)")
     p.add_argument("--workers", type=int, default=0, help="MuJoCo check processes (0 = one per CPU core)")
     p.add_argument("--sim-rate", type=float, default=200.0, help="MuJoCo check rate (Hz)")
     p.add_argument("--float32", action="store_true", help="run the loop in float32 (default float64)")
@@ -115,6 +135,13 @@ def check_arguments(args) -> None:
     _args.nonneg_int("--seed", args.seed)
     _args.nonneg_int("--latency-frames", args.latency_frames)
     _args.nonneg_int("--workers", args.workers)
+    _args.positive_int("--devices", args.devices)
+    if args.bucket is not None:
+        _args.positive_int("--bucket", args.bucket)
+        if args.batch_mode != "compact":
+            raise ValueError(f"--bucket is for --batch-mode compact only, got --batch-mode {args.batch_mode}")
+    if args.chunk % args.devices:
+        raise ValueError(f"--chunk must be a multiple of --devices {args.devices}, got {args.chunk}")
     _args.positive_float("--sim-rate", args.sim_rate, "Hz")
     if args.frames < 2:
         raise ValueError(f"--frames must be an integer >= 2, got {args.frames}")
@@ -174,14 +201,15 @@ def _signature(mode: str, *args) -> tuple:
                                        else str(x.dtype)) for x in leaves))
 
 
-def _traces(loop, keys, batch, mode: str):
-    """The chunk's traces through ``realtime.batch_fn(mode)``, compiled once per shape in this
+def _traces(loop, keys, batch, mode: tuple):
+    """The chunk's traces through ``realtime.batch_fn(*mode)`` (mode, bucket, devices), compiled once per shape in this
     process (every chunk of a sweep has the same shapes; the compile is timed apart)."""
     compile_s = 0.0
     sig = _signature(mode, loop, keys, batch)
     if sig not in _EXECUTABLES:
         t0 = time.perf_counter()
-        _EXECUTABLES[sig] = realtime.batch_fn(mode).lower(loop, keys, batch).compile()
+        _EXECUTABLES[sig] = realtime.batch_fn(mode[0], bucket=mode[1], num_devices=mode[2]).lower(
+            loop, keys, batch).compile()
         compile_s = time.perf_counter() - t0
     fn = _EXECUTABLES[sig]
     t0 = time.perf_counter()
@@ -201,7 +229,8 @@ def compute_chunk(args, cfg: realtime.Config, robot, indices: list[int], pool) -
     batch = scenario_batch(args.seed, indices, robot)
     batch = jax.tree_util.tree_map(lambda x: jax.numpy.asarray(x), batch)
     loop = realtime.make_loop(robot, scenarios.index(batch, 0), cfg)
-    traces, compile_s, run_s = _traces(loop, loop_keys(args.seed, indices), batch, args.batch_mode)
+    mode = (args.batch_mode, args.bucket, args.devices if args.devices > 1 else None)
+    traces, compile_s, run_s = _traces(loop, loop_keys(args.seed, indices), batch, mode)
     host = jax.tree_util.tree_map(np.asarray, traces)
     indices = indices[:size]
     jobs, singles = [], []
@@ -225,11 +254,93 @@ def _command(args) -> str:
     opts = {"scenarios": args.scenarios, "seed": args.seed, "out": args.out, "frames": args.frames,
             "particles": args.particles, "archive": args.archive, "iterations": args.iterations,
             "chunk": args.chunk, "batch-mode": args.batch_mode, "sim-rate": args.sim_rate}
+    if args.bucket is not None:
+        opts["bucket"] = args.bucket
+    if args.devices > 1:
+        opts["devices"] = args.devices
     words = [f"--{k} {v}" for k, v in opts.items()] + [f"--set {item}" for item in args.set]
     return "jaxplan sweep " + " ".join(words) + (" --float32" if args.float32 else "")
 
 
+def check_distributed(args) -> None:
+    """The multi-process options (before JAX starts): --num-processes >= 1, --process-id in
+    [0, --num-processes), --coordinator HOST:PORT with more than one process."""
+    _args.positive_int("--num-processes", args.num_processes)
+    _args.nonneg_int("--process-id", args.process_id)
+    if args.process_id >= args.num_processes:
+        raise ValueError(f"--process-id must be in [0, {args.num_processes}), got {args.process_id}")
+    if args.num_processes > 1:
+        host, _, port = str(args.coordinator or "").rpartition(":")
+        if not host or not port.isdigit():
+            raise ValueError(f"--coordinator must be HOST:PORT with --num-processes > 1, got {args.coordinator!r}")
+
+
+def _start_distributed(args) -> None:
+    """``jax.distributed`` for a multi-process sweep (before JAX starts its backend)."""
+    if args.num_processes > 1:
+        jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.num_processes,
+                                   process_id=args.process_id)
+
+
+#: ms a process waits at the barrier for the others' chunks (a sweep's chunks may take hours)
+BARRIER_TIMEOUT_MS = 7 * 24 * 3600 * 1000
+
+
+def _barrier(args) -> None:
+    """Wait until every process has written its chunks: the barrier of jax.distributed's
+    coordination service. (``multihost_utils.sync_global_devices`` is a collective whose CPU
+    (gloo) set-up times out after 30 s, and processes finish their chunks minutes apart.)"""
+    if args.num_processes > 1:
+        from jax._src import distributed  # noqa: PLC0415  (its client has no public alias)
+
+        distributed.global_state.client.wait_at_barrier("jaxplan_sweep_chunks_written", BARRIER_TIMEOUT_MS)
+
+
+def _run_chunks(args, cfg, robot, config: dict, parts: list, out: Path) -> list:
+    """This process's chunks (every ``--num-processes``-th from ``--process-id``), computed or
+    reused, then (after the barrier) all of them read back on process 0."""
+    mine = [part for j, part in enumerate(parts) if j % args.num_processes == args.process_id]
+    progress = Progress("sweep", sum(len(p) for p in mine), unit="scenarios")
+    chunks, done = {}, 0
+    with _pool(args.workers) as pool:
+        for part in mine:
+            # one file per scenario range: a rerun with another --chunk recomputes, never mixes
+            chunks[part[0]] = _chunks.load_or_compute(
+                _chunk_path(out, part), config | {"indices": part}, args.seed,
+                lambda: compute_chunk(args, cfg, robot, part, pool), tag="sweep",
+                on_reuse=lambda: progress.skip(len(part)), validate=_valid_chunk, sources=SOURCES)
+            done += len(part)
+            progress(done)
+    _barrier(args)
+    if args.process_id != 0:
+        return []
+    for part in parts:
+        if part[0] not in chunks:
+            chunks[part[0]] = _chunks.load(_chunk_path(out, part), config | {"indices": part}, args.seed, tag="sweep",
+                                           then="stopping", validate=_valid_chunk, sources=SOURCES)
+            if chunks[part[0]] is None:
+                raise RuntimeError(f"{_chunk_path(out, part)}: another process's chunk is missing or stale")
+    return [_decoded(chunks[part[0]]) for part in parts]
+
+
+def _decoded(chunk: dict) -> dict:
+    """A chunk's rows with JSON's stand-ins for non-finite numbers (null, "inf", "-inf") turned
+    back into floats: a chunk read back and one just computed give the same summary and CSV."""
+    back = {"inf": np.inf, "-inf": -np.inf}
+
+    def value(v):
+        return np.nan if v is None else back.get(v, v) if isinstance(v, str) else v
+
+    return chunk | {"rows": [{k: value(v) for k, v in r.items()} for r in chunk["rows"]]}
+
+
+def _chunk_path(out: Path, part: list) -> Path:
+    return out / "chunks" / f"chunk_{part[0]:05d}_{part[-1]:05d}.json"
+
+
 def run(args) -> int:
+    check_distributed(args)
+    _start_distributed(args)
     check_arguments(args)
     if not args.float32:
         jax.config.update("jax_enable_x64", True)
@@ -239,20 +350,15 @@ def run(args) -> int:
     out = Path(args.out)
     config = {"loop": provenance.to_jsonable(cfg), "batch_mode": args.batch_mode, "sim_rate": args.sim_rate,
               "float32": bool(args.float32), "scenario_rule": "sample(fold_in(PRNGKey(seed), i), 1)"}
+    if args.batch_mode == "compact":
+        config["bucket"] = args.bucket
+    if args.devices > 1:
+        config["devices"] = args.devices
     parts = [list(range(i, min(i + args.chunk, args.scenarios))) for i in range(0, args.scenarios, args.chunk)]
-    progress = Progress("sweep", args.scenarios, unit="scenarios")
-    chunks, done = [], 0
-    with _pool(args.workers) as pool:
-        for part in parts:
-            # one file per scenario range: a rerun with another --chunk recomputes, never mixes
-            path = out / "chunks" / f"chunk_{part[0]:05d}_{part[-1]:05d}.json"
-            chunk = _chunks.load_or_compute(path, config | {"indices": part}, args.seed,
-                                            lambda: compute_chunk(args, cfg, robot, part, pool), tag="sweep",
-                                            on_reuse=lambda: progress.skip(len(part)),
-                                            validate=_valid_chunk, sources=SOURCES)
-            chunks.append(chunk)
-            done += len(part)
-            progress(done)
+    chunks = _run_chunks(args, cfg, robot, config, parts, out)
+    if args.process_id != 0:
+        log("sweep", f"process {args.process_id}: its chunks are written; process 0 writes the summary")
+        return 0
     rows = [r for c in chunks for r in c["rows"]]
     summary = _sweep_report.summarise(rows, cfg)
     provenance.write_json(out / "summary.json", summary)

@@ -198,7 +198,9 @@ def _template(structure: tuple, dtype_name: str):
     )
     # Concrete arrays even when first called under a jit trace (nothing traced may be cached).
     with jax.ensure_compile_time_eval():
-        m = mjx.put_model(mujoco.MjModel.from_xml_string(xml))
+        # on this process's device: MJX's default, jax.devices()[0], is another process's device in
+        # a multi-process run (jax.distributed), and its arrays could not be closed over here
+        m = mjx.put_model(mujoco.MjModel.from_xml_string(xml), device=jax.local_devices()[0])
         return _cast_floats(m, jnp.dtype(dtype_name))
 
 
@@ -291,7 +293,7 @@ def inverse_dynamics(robot: Robot, q, qd, qdd) -> Array:
     flat = [jnp.broadcast_to(x.astype(dtype), batch + (NUM_JOINTS,)).reshape((-1, NUM_JOINTS))
             for x in (q, qd, qdd)]
     m = dynamics_model(robot_d)
-    d0 = _cast_floats(mjx.make_data(m), dtype)
+    d0 = _cast_floats(mjx.make_data(m, device=jax.local_devices()[0]), dtype)
 
     tau = jax.vmap(_smooth_inverse, in_axes=(None, None, 0, 0, 0))(m, d0, *flat)
     # With x64 enabled, MJX's numpy constants promote float32 work to float64: return the dtype

@@ -77,3 +77,32 @@ def test_wilson_interval_against_the_closed_form():
     assert lo == 0.0 and hi == pytest.approx(0.01884, abs=1e-4)  # the "rule of three"-like bound
     lo, hi = wilson(50, 100)
     assert np.isclose(lo, 0.4038, atol=1e-4) and np.isclose(hi, 0.5962, atol=1e-4)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow  # two more processes compile the loop (~3 min on 2 cores)
+def test_two_processes_write_the_same_sweep_as_one(swept, tmp_path):
+    """``--num-processes 2`` (jax.distributed, two local CPU processes): each runs every other
+    chunk, process 0 merges after the barrier; the summary and the CSV are those of one process."""
+    import os
+    import subprocess
+    import sys
+
+    out, port = tmp_path / "two", _free_port()
+    cmd = [sys.executable, "-m", "jaxplan.cli", "sweep", *ARGS, "--out", str(out), "--coordinator",
+           f"localhost:{port}", "--num-processes", "2"]
+    procs = [subprocess.Popen([*cmd, "--process-id", str(i)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True, env=dict(os.environ)) for i in (0, 1)]
+    logs = [p.communicate(timeout=1200)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], "\n".join(x[-3000:] for x in logs)
+    assert len(list((out / "chunks").glob("chunk_*.json"))) == 2
+    for name in ("summary.json", "scenarios.csv"):
+        assert (out / name).read_bytes() == (swept / name).read_bytes(), name
+    assert not (out / "summary.json").exists() or "writes the summary" in logs[1]

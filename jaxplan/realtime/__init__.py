@@ -34,12 +34,15 @@ with a batched predicate becomes a ``select`` that evaluates *both* branches on 
 the optimiser would run on every frame of every scenario. :func:`run_batch` therefore maps
 scenarios with ``lax.map`` (sequential, the cond stays a cond) by default, which is what a CPU
 wants; ``vectorize=True`` uses ``vmap`` instead (every frame pays for a re-plan, but all
-scenarios run in parallel: worth it on a GPU with many scenarios); :func:`batch_fn` gives the
-jitted runner of either mode. Per-frame wall-clock latency cannot be measured inside a scan:
+scenarios run in parallel: worth it on a GPU with many scenarios); ``mode="compact"`` runs them
+in lock-step and gives the optimiser only to the triggered ones, a bucket of a static size per
+frame (re-plan compaction, ``jaxplan/realtime/compact.py``); :func:`batch_fn` gives the jitted
+runner of each mode, on one device or sharded over several (``num_devices``). Per-frame wall-clock latency cannot be measured inside a scan:
 :func:`run_timed` runs the same ``loop.step``, compiled once, from Python and times each frame.
 
 Public names (a contract): make_loop, Loop, LoopState, FrameInputs; run, run_batch, run_timed,
-batch_fn, BATCH_MODES, problem_at; Config, PREDICTIONS, OPTIMIZERS (an alias of
+batch_fn, BATCH_MODES, problem_at; (added) MESH_AXIS, compact_step, bucket_size, BUCKET_FRACTION,
+Prepared; Config, PREDICTIONS, OPTIMIZERS (an alias of
 ``jaxplan.moo.OPTIMIZERS``); Frame, Trace; choose, stop_plan, fallback_plan, fallback_choice, fallback_score, seed_candidates,
 SEED_DIRECTIONS, forecast_clearance, initial_plan, template_problem (``choose`` is
 :func:`jaxplan.planner.choose`, re-exported).
@@ -58,12 +61,14 @@ from jaxplan.realtime.policy import (
     seed_candidates,
     stop_plan,
 )
-from jaxplan.realtime.loop import FrameInputs, Loop, LoopState, make_loop, template_problem
-from jaxplan.realtime.drivers import BATCH_MODES, batch_fn, problem_at, run, run_batch, run_timed
+from jaxplan.realtime.loop import FrameInputs, Loop, LoopState, Prepared, make_loop, template_problem
+from jaxplan.realtime.compact import BUCKET_FRACTION, bucket_size, compact_step
+from jaxplan.realtime.drivers import BATCH_MODES, MESH_AXIS, batch_fn, problem_at, run, run_batch, run_timed
 
 __all__ = [
     "make_loop", "Loop", "LoopState", "FrameInputs",
-    "run", "run_batch", "run_timed", "batch_fn", "BATCH_MODES", "problem_at",
+    "run", "run_batch", "run_timed", "batch_fn", "BATCH_MODES", "MESH_AXIS", "problem_at",
+    "compact_step", "bucket_size", "BUCKET_FRACTION", "Prepared",
     "Config", "PREDICTIONS", "OPTIMIZERS", "Frame", "Trace",
     "choose", "stop_plan", "fallback_plan", "fallback_choice", "fallback_score", "seed_candidates", "SEED_DIRECTIONS", "forecast_clearance",
     "initial_plan", "template_problem",

@@ -8,6 +8,7 @@ static shapes does not trace again.
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import Callable
 
@@ -18,6 +19,7 @@ import numpy as np
 from jaxplan import _exported, planner
 from jaxplan._checks import bad_value, is_concrete
 from jaxplan.prediction.camera import Camera, _check_key
+from jaxplan.realtime import compact
 from jaxplan.realtime.config import Config
 from jaxplan.realtime.loop import Loop, make_loop
 from jaxplan.realtime.trace import Trace
@@ -131,43 +133,100 @@ def _vmap_runs(loop: Loop, keys, scenarios: Scenario) -> Trace:
 
 
 #: how :func:`run_batch` spreads runs over scenarios: "map" (``lax.map``, one after the other;
-#: the re-plan's ``lax.cond`` stays a cond) or "vmap" (all in lock-step; the cond becomes a
-#: select and every frame pays for a re-plan)
+#: the re-plan's ``lax.cond`` stays a cond), "vmap" (all in lock-step; the cond becomes a
+#: select and every frame pays for a re-plan) or "compact" (in lock-step, and only the
+#: triggered scenarios pay: re-plan compaction, ``jaxplan/realtime/compact.py``)
+_LOCAL = {"map": _map_runs, "vmap": _vmap_runs}
 _BATCH = {"map": jax.jit(_map_runs), "vmap": jax.jit(_vmap_runs)}
-BATCH_MODES = tuple(_BATCH)
+BATCH_MODES = ("map", "vmap", "compact")
+#: the mesh axis the scenarios are sharded over (:func:`batch_fn` with ``num_devices``)
+MESH_AXIS = "scenarios"
 
 
-def batch_fn(mode: str = "map") -> Callable[[Loop, jax.Array, Scenario], Trace]:
+def _local_runner(mode: str, bucket: int | None):
+    return functools.partial(compact._compact_runs, bucket=bucket) if mode == "compact" else _LOCAL[mode]
+
+
+@functools.lru_cache(maxsize=None)
+def _sharded(mode: str, bucket: int | None, num_devices: int):
+    from jax.sharding import NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    mesh = jax.sharding.Mesh(np.asarray(jax.local_devices()[:num_devices]), (MESH_AXIS,))
+    per_device = None if bucket is None else -(-bucket // num_devices)
+    fn = jax.shard_map(_local_runner(mode, per_device), mesh=mesh, in_specs=(P(), P(MESH_AXIS), P(MESH_AXIS)),
+                       out_specs=P(MESH_AXIS), check_vma=False)
+    rep, split = NamedSharding(mesh, P()), NamedSharding(mesh, P(MESH_AXIS))
+    return jax.jit(fn, in_shardings=(rep, split, split), out_shardings=split)
+
+
+def batch_fn(mode: str = "map", *, bucket: int | None = None,
+             num_devices: int | None = None) -> Callable[[Loop, jax.Array, Scenario], Trace]:
     """The jitted batch runner ``fn(loop, keys (B,), scenarios (B, ...)) -> Trace (B, F, ...)``.
 
-    One per mode of :data:`BATCH_MODES`, made once: calling it again with the same shapes does not
-    trace again; ``fn.lower(loop, keys, scenarios).compile()`` times the compile apart.
+    Made once per mode (and bucket, device count): calling it again with the same shapes does
+    not trace again; ``fn.lower(loop, keys, scenarios).compile()`` times the compile apart.
+
+    Args:
+        mode: one of :data:`BATCH_MODES`.
+        bucket: ``"compact"`` only: the re-plan bucket's slots (static; None:
+            ``ceil(compact.BUCKET_FRACTION * B)``); with several devices, the total, split evenly.
+        num_devices: None or 1: one device (the default one). ``n`` > 1: the scenario axis is
+            sharded over the first ``n`` of this process's ``jax.local_devices()`` (``jax.shard_map`` over a 1-D mesh
+            with axis :data:`MESH_AXIS`; B must be a multiple of ``n``); every device runs its
+            scenarios with ``mode`` (compaction per device), so a run's frames are those of the
+            one-device run (for ``"compact"``: where no re-plan was deferred).
+
+    Raises:
+        ValueError: an unknown mode, a bucket that is not a positive int, or a device count
+            that is not an int in ``[1, len(jax.devices())]``.
     """
-    if mode not in _BATCH:
+    if mode not in BATCH_MODES:
         raise ValueError(f"batch mode must be one of {BATCH_MODES}, got {mode!r}")
-    return _BATCH[mode]
+    if bucket is not None and (isinstance(bucket, bool) or not isinstance(bucket, (int, np.integer)) or bucket < 1):
+        raise bad_value("bucket", bucket, "None or a positive int (re-plan slots per frame)")
+    if bucket is not None and mode != "compact":
+        raise ValueError(f"bucket is for the 'compact' batch mode only, got it with mode {mode!r}")
+    available = len(jax.local_devices())
+    if num_devices is not None and (isinstance(num_devices, bool) or not isinstance(num_devices, (int, np.integer))
+                                    or not 1 <= num_devices <= available):
+        raise bad_value("num_devices", num_devices, f"None or an int in [1, {available}] (jax.local_devices())")
+    bucket = None if bucket is None else int(bucket)
+    if num_devices is not None and num_devices > 1:
+        return _sharded(mode, bucket, int(num_devices))
+    return compact.compact_fn(bucket) if mode == "compact" else _BATCH[mode]
 
 
 def run_batch(key, scenarios: Scenario, config: Config | None = None, *, robot: Robot | None = None,
-              vectorize: bool = False) -> Trace:
+              vectorize: bool = False, mode: str | None = None, bucket: int | None = None,
+              num_devices: int | None = None) -> Trace:
     """Run a batch of scenarios (leaves with a leading axis); one key per scenario from ``key``.
 
     ``vectorize=False`` (default): ``lax.map`` -- sequential, each re-plan runs only when
     triggered. ``vectorize=True``: ``jax.vmap`` -- parallel, but the re-plan's ``lax.cond``
-    becomes a select and runs on every frame (see :func:`batch_fn`).
+    becomes a select and runs on every frame. ``mode`` (overrides ``vectorize``): one of
+    :data:`BATCH_MODES`; ``"compact"`` runs in lock-step and gives the optimiser to at most
+    ``bucket`` triggered scenarios per frame. ``num_devices``: shard the scenarios over that many
+    devices (see :func:`batch_fn`).
 
     Returns:
         :class:`Trace` with leaves ``(B, F, ...)``.
 
     Raises:
         ValueError: as :func:`run`, for ``scenarios`` that is not a batch (leaves with a leading
-            axis B >= 1, e.g. :func:`jaxplan.scenarios.sample`), checked before anything compiles.
+            axis B >= 1, e.g. :func:`jaxplan.scenarios.sample`), checked before anything compiles;
+            as :func:`batch_fn`; a batch that is not a multiple of ``num_devices``.
     """
     _check_inputs(key, scenarios, config, robot, batched=True, what="scenarios")
+    fn = batch_fn(mode or ("vmap" if vectorize else "map"), bucket=bucket, num_devices=num_devices)
+    B = scenarios.q_start.shape[0]
+    if num_devices and B % num_devices:
+        raise ValueError(f"a batch of {B} scenarios cannot be split over {num_devices} devices: "
+                         "use a multiple of the device count")
     first = jax.tree_util.tree_map(lambda x: x[0], scenarios)
     loop = make_loop(robot, first, config)
-    keys = jax.random.split(key, scenarios.q_start.shape[0])
-    return batch_fn("vmap" if vectorize else "map")(loop, keys, scenarios)
+    keys = jax.random.split(key, B)
+    return fn(loop, keys, scenarios)
 
 
 def _start(loop: Loop, key, scenario: Scenario):

@@ -192,6 +192,18 @@ class Loop(NamedTuple):
         Returns:
             ``(state, frame)``: the next state and what this frame records.
         """
+        p = self.prepare(state, inputs)
+        d = _decide(self, p.state, inputs.key, p.t_adopt, p.problem, p.fb_problem, p.do, p.unsafe,
+                    (p.t, p.q, p.qd, p.qdd))
+        return self.finish(p, d, p.do, inputs, jnp.asarray(False))
+
+    def prepare(self, state: LoopState, inputs: FrameInputs) -> Prepared:
+        """The frame up to its decision (:meth:`step` = ``prepare``, decide, :meth:`finish`):
+        adopt, advance, sense and filter, forecast, check, and the re-planning problems.
+
+        A batch driver that decides for many scenarios at once (re-plan compaction,
+        :func:`jaxplan.realtime.batch_fn` ``"compact"``) vmaps this and :meth:`finish`.
+        """
         scenario, dtype, cfg = state.scenario, self.robot.dtype, self.config
         t = inputs.frame.astype(dtype) / cfg.frame_rate
         lead = self.lead_times()
@@ -209,21 +221,57 @@ class Loop(NamedTuple):
         do = triggered & ~at_goal & ~(unsafe & state.fallback) & (~state.pending | unsafe)
         fb_problem = dataclasses.replace(problem, forecast=dataclasses.replace(
             problem.forecast, means=fc_fallback.means, mask=fc_fallback.mask))
-        d = _decide(self, state, inputs.key, t_adopt, problem, fb_problem, do, unsafe, (t, q, qd, qdd))
+        return Prepared(state=state, adopted=adopted, t=t, q=q, qd=qd, qdd=qdd, tracks=tracks, last_z=last_z,
+                        gated=gated, forecast=fc, estimate=estimate, p_true=p_true, unsafe=unsafe,
+                        predicted_clearance=pred, at_goal=at_goal, triggered=triggered, problem=problem,
+                        fb_problem=fb_problem, t_adopt=t_adopt, do=do)
+
+    def finish(self, p: Prepared, d, do, inputs: FrameInputs, deferred) -> tuple[LoopState, Frame]:
+        """The frame after its decision ``d`` (taken where ``do``): commit, and what it records.
+
+        ``deferred``: () bool, a triggered re-plan waited for a slot (compaction); recorded."""
+        scenario, fc = p.state.scenario, p.forecast
         replanned, fell_back = do & d.feasible, do & ~d.feasible
-        true_obs = envelope.Obstacles(a=p_true, b=p_true, radius=scenario.obstacle_radius,
+        true_obs = envelope.Obstacles(a=p.p_true, b=p.p_true, radius=scenario.obstacle_radius,
                                       mask=scenario.obstacle_mask)
-        true_clear = envelope.clearance(self.robot, q, true_obs)
-        new_state, adopted = _commit(cfg, state, d, do, unsafe, adopted, tracks=tracks, last_z=last_z,
-                                     scenario=scenario)
-        frame = Frame(t=t, q=q, qd=qd, qdd=qdd, z=inputs.z, estimate=estimate, forecast_means=fc.means,
-                      forecast_sigma=fc.sigma, forecast_mask=fc.mask, predicted_clearance=pred,
-                      true_clearance=true_clear, triggered=triggered, replanned=replanned, fallback=fell_back,
+        true_clear = envelope.clearance(self.robot, p.q, true_obs)
+        new_state, adopted = _commit(self.config, p.state, d, do, p.unsafe, p.adopted, tracks=p.tracks,
+                                     last_z=p.last_z, scenario=scenario)
+        frame = Frame(t=p.t, q=p.q, qd=p.qd, qdd=p.qdd, z=inputs.z, estimate=p.estimate, forecast_means=fc.means,
+                      forecast_sigma=fc.sigma, forecast_mask=fc.mask, predicted_clearance=p.predicted_clearance,
+                      true_clearance=true_clear, triggered=p.triggered, replanned=replanned, fallback=fell_back,
                       feasible_found=d.feasible, chosen_x=d.x, chosen_F=d.F, evaluations=d.evaluations,
                       plan_coeffs=new_state.plan.coeffs, plan_durations=new_state.plan.durations,
-                      plan_t0=new_state.plan_t0, at_goal=at_goal, unsafe=unsafe, gated=gated,
-                      adopted=adopted)
+                      plan_t0=new_state.plan_t0, at_goal=p.at_goal, unsafe=p.unsafe, gated=p.gated,
+                      adopted=adopted, deferred=deferred)
         return new_state, frame
+
+
+class Prepared(NamedTuple):
+    """A frame up to its decision (:meth:`Loop.prepare`): the state after adoption, the robot's
+    state at ``t``, the filtered tracks, the forecast, the check and the two re-planning problems
+    (optimiser's and fallback's), ``t_adopt`` and ``do`` (this frame decides)."""
+
+    state: LoopState
+    adopted: Array
+    t: Array
+    q: Array
+    qd: Array
+    qdd: Array
+    tracks: kalman.TrackState
+    last_z: Array
+    gated: Array
+    forecast: planner.Forecast
+    estimate: Array
+    p_true: Array
+    unsafe: Array
+    predicted_clearance: Array
+    at_goal: Array
+    triggered: Array
+    problem: planner.ReplanProblem
+    fb_problem: planner.ReplanProblem
+    t_adopt: Array
+    do: Array
 
 
 def _duration_upper(robot: Robot, q, qg, t_min):

@@ -55,6 +55,9 @@ class Frame(NamedTuple):
     # () bool: a new plan became active at this frame (the decision of ``replan_latency_frames``
     # frames before; with latency 0 the frame's own re-plan or fallback)
     adopted: Array
+    # () bool: the frame triggered a re-plan that waited for a slot in the batch's re-plan bucket
+    # (re-plan compaction, ``realtime.batch_fn("compact")``; always False elsewhere)
+    deferred: Array = None
 
 
 @jax.tree_util.register_dataclass
