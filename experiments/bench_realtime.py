@@ -9,7 +9,7 @@ differ, so re-plans fall on different frames), for each batch size and both batc
 * ``vmap`` (``vectorize=True``): all scenarios in lock-step; under vmap the cond becomes a select
   and every frame of every scenario runs the optimiser;
 * ``compact``: in lock-step, and only the triggered scenarios run the optimiser, gathered into a
-  bucket of ``--bucket`` slots per frame (default a quarter of the batch); overflow waits a
+  bucket of ``--bucket`` slots per frame (default half the batch); overflow waits a
   frame and is counted (``deferred_per_run``).
 
 ``--scenarios random`` runs B random scenarios (``scenarios.sample``, seed ``--seed``) instead
@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batches", default="1,8", help="comma-separated scenario counts (default 1,8)")
     p.add_argument("--modes", default="map,vmap", help="comma-separated: map, vmap, compact (default map,vmap)")
     p.add_argument("--bucket", type=int, default=None,
-                   help="compact mode: re-plan slots per frame (default: a quarter of the batch)")
+                   help="compact mode: re-plan slots per frame (default: half the batch)")
     p.add_argument("--scenarios", default="paper", choices=("paper", "random"),
                    help="paper: B copies of the paper's task (default); random: scenarios.sample")
     p.add_argument("--seed", type=int, default=7000, help="seed of the random scenarios (default 7000)")

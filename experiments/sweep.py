@@ -90,7 +90,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "triggered), vmap (lock-step, every frame runs the optimiser) or compact (lock-step, "
                         "only the triggered scenarios re-plan, --bucket of them per frame; for a GPU)")
     p.add_argument("--bucket", type=int, default=None,
-                   help="compact mode: re-plan slots per frame and chunk (default: a quarter of the chunk)")
+                   help="compact mode: re-plan slots per frame and chunk (default: half the chunk)")
     p.add_argument("--devices", type=int, default=1,
                    help="shard each chunk's scenarios over this many of jax.devices() (default 1; "
                         "--chunk must be a multiple)")

@@ -89,5 +89,5 @@ def test_batch_fn_rejects_bad_options(kwargs, match):
 def test_compact_runner_is_made_once_per_bucket_and_sizes_its_bucket():
     assert realtime.batch_fn("compact", bucket=3) is realtime.batch_fn("compact", bucket=3)
     assert realtime.batch_fn("compact") is not realtime.batch_fn("compact", bucket=3)
-    assert realtime.bucket_size(8, None) == 2 and realtime.bucket_size(9, None) == 3
+    assert realtime.bucket_size(8, None) == 4 and realtime.bucket_size(9, None) == 5
     assert realtime.bucket_size(8, 100) == 8 and realtime.bucket_size(1, None) == 1

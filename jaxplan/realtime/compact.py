@@ -29,7 +29,7 @@ from jaxplan.scenarios import Scenario
 Array = jax.Array
 
 #: the bucket's default size, a fraction of the batch (rounded up)
-BUCKET_FRACTION = 0.25
+BUCKET_FRACTION = 0.5
 
 
 def bucket_size(batch: int, bucket: int | None) -> int:
