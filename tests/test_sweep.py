@@ -106,3 +106,15 @@ def test_two_processes_write_the_same_sweep_as_one(swept, tmp_path):
     for name in ("summary.json", "scenarios.csv"):
         assert (out / name).read_bytes() == (swept / name).read_bytes(), name
     assert not (out / "summary.json").exists() or "writes the summary" in logs[1]
+
+
+def test_a_chunk_read_back_gives_the_rows_of_one_just_computed():
+    """JSON stores NaN as null and inf as "inf": read back, a row is what the sweep computed
+    (a reused chunk with a run that never arrived once broke the summary)."""
+    row = {"arrival_s": float("nan"), "min_distance_m": float("inf"), "reason": "late arrival", "replans": 3}
+    from jaxplan import provenance
+
+    back = json.loads(json.dumps(provenance.to_jsonable({"rows": [row]}), allow_nan=False))
+    got = sweep._decoded(back)["rows"][0]
+    assert np.isnan(got["arrival_s"]) and got["min_distance_m"] == np.inf
+    assert got["reason"] == "late arrival" and got["replans"] == 3
