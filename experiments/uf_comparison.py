@@ -13,7 +13,9 @@ pymoo as float64 arrays, and ``pymoo_nsga2_numpy`` with a plain vectorised numpy
 would run it. HV uses PlatEMO's normalisation (reference 1.1 x the true front's nadir), IGD is
 against 10,000 true-front points. Per-algorithm JSON under results/uf_comparison/ (pymoo's: one per
 UF function) is reused when it is intact and its config, seed and sources match (resume,
-``experiments/_chunks.py``); --full runs the CEC 2009 budget (300,000 evaluations, 100 / 100).
+``experiments/_chunks.py``); beside each, ``*_archives.npz`` holds the runs' final archives
+(objectives), from which anyone can recompute the HV; --full runs the CEC 2009 budget (300,000
+evaluations, 100 / 100).
 
 Significance (``experiments/_stats.py``): per function, Wilcoxon's rank-sum test of the per-run
 HVs, Holm-corrected over the functions of each pair of algorithms; a function whose best mean HV
@@ -112,15 +114,26 @@ def _runs_validator(seeds: list[int], nested: bool):
     return validate
 
 
+def archive_path(chunk: Path) -> Path:
+    """The final archives beside a chunk ``X.json``: ``X_archives.npz`` (objectives, NaN-padded;
+    ours: ``uf<k>`` of shape (seeds, archive, m); pymoo's per-function chunks: ``F`` (seeds, n, m)),
+    written with the chunk, so that anyone can recompute the HV (``uf_study.platemo_hv``)."""
+    return chunk.with_name(chunk.stem + "_archives.npz")
+
+
 def _ours(alg: str, config: dict, seeds: list[int], path: Path, args, iters: int) -> dict:
+    from jaxplan import provenance  # noqa: PLC0415
+
     """One of our optimisers on UF1-UF10, every seed in one batch per objective count (a chunk)."""
     P, A = args.num_particles, args.archive_size
 
     def compute() -> dict:
         mod = moo.optimizer(alg)
         t0 = time.perf_counter()
+        archives = {}
         out, timing = uf_study.run_uf(mod, mod.Params(), seeds, num_particles=P, archive_size=A,
-                                      num_iterations=iters)
+                                      num_iterations=iters, archives=archives)
+        provenance.write_npz(archive_path(path), **{f"uf{k}": v for k, v in archives.items()})
         return {"algorithm": alg, "num_iterations": iters, "timing": timing, "wall_s": time.perf_counter() - t0,
                 "runs": {str(k): {key: np.asarray(v).tolist() for key, v in d.items()} for k, d in out.items()}}
 
@@ -143,7 +156,9 @@ def _pymoo(alg: str, config: dict, seeds: list[int], folder: Path, tag: str, arg
         config = {**{k: v for k, v in config.items() if k != "dtype_pymoo_objective"}, "objective": "numpy float64"}
 
     def compute(k: int) -> dict:
-        hv, ig, ev, wall = runner(k, seeds, args.evaluations, args.num_particles)
+        sets = []
+        hv, ig, ev, wall = runner(k, seeds, args.evaluations, args.num_particles, archives=sets)
+        provenance.write_npz(archive_path(folder / f"{alg}_{tag}" / f"uf{k}.json"), F=uf_study.pad_sets(sets))
         log("uf-comparison", f"{alg} UF{k} {wall:.0f}s")
         return {"hv": hv, "igd": ig, "evaluations": ev, "run_s": wall}
 

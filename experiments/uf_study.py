@@ -110,8 +110,11 @@ def score(F: np.ndarray, valid: np.ndarray, ks) -> tuple[np.ndarray, np.ndarray]
 
 def run_uf(module: Any, params: Any, seeds, *, num_particles: int, archive_size: int,
            num_iterations: int, dtype=jnp.float32, param_axes: Any = None, runner_cache=None,
-           functions=UFS):
+           functions=UFS, archives: dict | None = None):
     """Run ``module`` on UF1-UF10 (or ``functions``) for every seed (and config, if ``param_axes``).
+
+    ``archives``: a dict that receives ``k -> (..., S, A, m)`` float64, the final archives'
+    objectives (rows not in the archive NaN), from which anyone can recompute the HV.
 
     Returns:
         dict ``k -> {"hv": (..., S), "igd": (..., S), "evaluations": (..., S)}`` and the wall time
@@ -139,6 +142,8 @@ def run_uf(module: Any, params: Any, seeds, *, num_particles: int, archive_size:
         ev = np.asarray(state.evaluations)
         hv, ig = score(F, valid, ks)
         for i, k in enumerate(ks):
+            if archives is not None:
+                archives[k] = np.where(valid[..., i, :, :, None], F[..., i, :, :, :], np.nan).astype(np.float64)
             out[k] = {"hv": hv[..., i, :], "igd": ig[..., i, :], "evaluations": ev[..., i, :]}
         timing[f"m{m}"] = {"compile_s": t1 - t0, "run_s": t2 - t1,
                            "evaluations": int(ev.sum())}
@@ -164,7 +169,18 @@ def run_configs(module: Any, configs: list, seeds, **kwargs):
     return stacked, timing
 
 
-def _pymoo_minimize(k: int, seeds, evaluations: int, pop: int, objective, lo, hi, num_objectives: int):
+def pad_sets(sets: list) -> np.ndarray:
+    """Point sets ``(n_i, m)`` stacked as ``(len(sets), max n_i, m)`` float64, NaN-padded."""
+    n = max([len(x) for x in sets] + [1])
+    m = next((np.shape(x)[1] for x in sets if np.ndim(x) == 2), 1)
+    out = np.full((len(sets), n, m), np.nan)
+    for i, x in enumerate(sets):
+        out[i, :len(x)] = x
+    return out
+
+
+def _pymoo_minimize(k: int, seeds, evaluations: int, pop: int, objective, lo, hi, num_objectives: int,
+                    archives: list | None = None):
     """pymoo NSGA-II (pop ``pop``, its defaults) on UFk for each seed, ``objective(X (N, n) float64)
     -> F (N, m) float64`` called once per generation; each final set scored by :func:`platemo_hv`
     and :func:`igd_host`. Returns (hv, igd, evaluations, wall seconds of the optimiser runs only)."""
@@ -186,13 +202,15 @@ def _pymoo_minimize(k: int, seeds, evaluations: int, pop: int, objective, lo, hi
         res = minimize(UF(), NSGA2(pop_size=pop), ("n_eval", evaluations), seed=int(s), verbose=False)
         wall += time.perf_counter() - t0
         F = np.atleast_2d(res.F)
+        if archives is not None:
+            archives.append(np.asarray(F, np.float64))
         hv.append(platemo_hv(F, k))
         ig.append(igd_host(F, k))
         ev.append(int(res.algorithm.evaluator.n_eval))
     return hv, ig, ev, wall
 
 
-def pymoo_nsga2_runs(k: int, seeds, evaluations: int, pop: int):
+def pymoo_nsga2_runs(k: int, seeds, evaluations: int, pop: int, archives: list | None = None):
     """pymoo NSGA-II on UFk for each seed, its objective jaxplan's UFk (``jax.jit(jax.vmap)``, JAX's
     default float) handed to pymoo as float64 -> (hv, igd, evaluations, wall seconds)."""
     p = moo.uf(k)
@@ -201,12 +219,12 @@ def pymoo_nsga2_runs(k: int, seeds, evaluations: int, pop: int):
     f(jnp.asarray(np.tile(lo, (pop, 1))))  # compile the objective outside the timing
     return _pymoo_minimize(k, seeds, evaluations, pop,
                            lambda x: np.asarray(f(jnp.asarray(x, p.lower.dtype)), np.float64),
-                           lo, hi, p.num_objectives)
+                           lo, hi, p.num_objectives, archives)
 
 
-def pymoo_nsga2_numpy_runs(k: int, seeds, evaluations: int, pop: int):
+def pymoo_nsga2_numpy_runs(k: int, seeds, evaluations: int, pop: int, archives: list | None = None):
     """:func:`pymoo_nsga2_runs` with the plain numpy UFk (``experiments/_numpy_uf.py``, float64)
     as the objective: no JAX in the loop."""
     lo, hi = _numpy_uf.bounds(k)
     return _pymoo_minimize(k, seeds, evaluations, pop, functools.partial(_numpy_uf.evaluate, k),
-                           lo, hi, _numpy_uf.num_objectives(k))
+                           lo, hi, _numpy_uf.num_objectives(k), archives)
