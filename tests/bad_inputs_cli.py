@@ -162,6 +162,10 @@ CASES = [
             "--repeats", ">= 1"),
     _in_tmp("cli/bench-realtime-mode-unknown", ["bench-realtime", "--modes", "map,pmap", "--out", "TMP/r.json"],
             "--modes", "subset of map,vmap"),
+    _in_tmp("cli/bench-realtime-bucket-0", ["bench-realtime", "--modes", "compact", "--bucket", "0", "--out",
+                                            "TMP/r.json"], "--bucket", ">= 1"),
+    _in_tmp("cli/bench-realtime-devices-not-dividing", ["bench-realtime", "--batches", "1,8", "--devices", "3",
+                                                        "--out", "TMP/r.json"], "--devices", "divide every batch"),
     # prediction (Fig. 7)
     _in_tmp("cli/prediction-dropout-above-1", ["prediction", "--out", "TMP", "--dropout", "1.5"], "--dropout",
             r"\[0, 1\)"),
@@ -204,6 +208,14 @@ CASES += [
             "a number"),
     _in_tmp("cli/sweep-set-out-of-range", [*SWEEP, "--set", "replan.limit_scale=1.5"],
             "Config.replan.limit_scale", "<= 1.0"),
+    _in_tmp("cli/sweep-bucket-without-compact", [*SWEEP, "--bucket", "2"], "--bucket", "compact only"),
+    _in_tmp("cli/sweep-chunk-not-a-multiple-of-devices", [*SWEEP, "--chunk", "8", "--devices", "3"], "--chunk",
+            "multiple of --devices"),
+    _in_tmp("cli/sweep-processes-without-coordinator", [*SWEEP, "--num-processes", "2"], "--coordinator",
+            "HOST:PORT"),
+    _in_tmp("cli/sweep-process-id-out-of-range", [*SWEEP, "--num-processes", "2", "--process-id", "2",
+                                                  "--coordinator", "localhost:1234"], "--process-id", r"\[0, 2\)"),
+    _in_tmp("cli/sweep-num-processes-0", [*SWEEP, "--num-processes", "0"], "--num-processes", ">= 1"),
 ]
 
 
