@@ -104,16 +104,23 @@ def _configs(args) -> list[tuple[float, float, float]]:
     return out
 
 
-def _compute_chunk(chunk: list, seeds: list[int], P: int, A: int, iters: int, functions: list[int]) -> dict:
-    """Every config of ``chunk`` on ``functions`` x ``seeds``, one config after another (same compile)."""
+def _compute_chunk(chunk: list, seeds: list[int], P: int, A: int, iters: int, functions: list[int],
+                   path: Path) -> dict:
+    """Every config of ``chunk`` on ``functions`` x ``seeds``, one config after another (same compile);
+    the final archives go beside the chunk (``X_archives.npz``: ``uf<k>`` (configs, seeds, archive, m)
+    objectives, NaN where a row is not in the archive), so that anyone can recompute the HV."""
     import jax.numpy as jnp  # noqa: PLC0415
 
     from experiments import uf_study  # noqa: PLC0415
+    from jaxplan import provenance  # noqa: PLC0415
     from jaxplan.moo import r2smmopso  # noqa: PLC0415
 
     params = [r2smmopso.Params(*(jnp.asarray(v, jnp.float32) for v in cfg)) for cfg in chunk]
+    archives = {}
     out, timing = uf_study.run_configs(r2smmopso, params, seeds, num_particles=P, archive_size=A,
-                                       num_iterations=iters, runner_cache=_RUNNERS, functions=functions)
+                                       num_iterations=iters, runner_cache=_RUNNERS, functions=functions,
+                                       archives=archives)
+    provenance.write_npz(path.with_name(path.stem + "_archives.npz"), **{f"uf{k}": v for k, v in archives.items()})
     return {"configs": chunk, "timing": timing,
             "runs": {str(k): {key: v.tolist() for key, v in d.items()} for k, d in out.items()}}
 
@@ -173,7 +180,7 @@ def run(args) -> int:
         else:
             done = _chunks.load_or_compute(
                 path, config | {"chunk_configs": chunk}, 0,
-                lambda: _compute_chunk(chunk, seeds, P, A, iters, functions),
+                lambda: _compute_chunk(chunk, seeds, P, A, iters, functions, path),
                 extra_packages=("moocore",), tag="abc-study", on_reuse=progress.skip,
                 validate=_validator(chunk, seeds, functions), sources=uf_study.SOURCES)
         progress(ci + 1)

@@ -153,19 +153,24 @@ def run_uf(module: Any, params: Any, seeds, *, num_particles: int, archive_size:
 def run_configs(module: Any, configs: list, seeds, **kwargs):
     """:func:`run_uf` for each of ``configs`` (``module.Params``) in turn, through one compiled call
     (``runner_cache``, no vmap over configs): a config's numbers are the same whatever the others.
+    ``archives=`` a dict: it receives ``k -> (C, S, A, m)``, the final archives (as :func:`run_uf`).
 
     Returns:
         dict ``k -> {"hv": (C, S), "igd": (C, S), "evaluations": (C, S)}`` and the timing of
         :func:`run_uf` summed over the configs.
     """
     kwargs.setdefault("runner_cache", {})
-    outs, timing = [], {}
+    archives = kwargs.pop("archives", None)
+    outs, timing, kept = [], {}, []
     for params in configs:
-        out, t = run_uf(module, params, seeds, param_axes=None, **kwargs)
+        kept.append({})
+        out, t = run_uf(module, params, seeds, param_axes=None, archives=kept[-1], **kwargs)
         outs.append(out)
         for g, v in t.items():
             timing[g] = {n: timing.get(g, {}).get(n, 0) + x for n, x in v.items()}
     stacked = {k: {key: np.stack([o[k][key] for o in outs]) for key in outs[0][k]} for k in outs[0]}
+    if archives is not None:  # k -> (C, S, A, m)
+        archives.update({k: np.stack([a[k] for a in kept]) for k in kept[0]})
     return stacked, timing
 
 

@@ -27,3 +27,19 @@ def test_the_stored_archives_give_the_reported_hypervolumes(tmp_path):
         chunk = json.loads((folder / f"pymoo_nsga2_numpy_{tag}" / f"uf{k}.json").read_text())
         again = [uf_study.platemo_hv(f[np.all(np.isfinite(f), axis=1)], k) for f in pymoo]
         np.testing.assert_allclose(again, chunk["hv"], rtol=0, atol=1e-12)
+
+
+def test_the_abc_study_stores_its_archives_too(tmp_path):
+    argv = ["abc-study", "--seeds", "2", "--evaluations", "52", "--num-particles", "4", "--archive-size", "4",
+            "--functions", "2", "4", "--no-grid", "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    chunks = sorted((tmp_path / "abc_study").glob("chunk_*[0-9].json"))
+    assert chunks
+    for path in chunks:
+        runs = json.loads(path.read_text())["runs"]
+        arch = np.load(path.with_name(path.stem + "_archives.npz"))
+        for k in (2, 4):
+            F = arch[f"uf{k}"]  # (configs, seeds, archive, m)
+            assert F.shape[1:] == (2, 4, 2)
+            again = [[uf_study.platemo_hv(f[np.all(np.isfinite(f), axis=1)], k) for f in c] for c in F]
+            np.testing.assert_allclose(again, runs[str(k)]["hv"], rtol=0, atol=1e-12)
