@@ -103,24 +103,33 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim-rate", type=float, default=200.0, help="MuJoCo check rate (Hz)")
     p.add_argument("--float32", action="store_true", help="run the loop in float32 (default float64)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a numeric loop setting (repeatable): one of " + ", ".join(SETTABLE)
+                   help="a loop setting (repeatable; numbers, hold_braking true/false): one of " + ", ".join(SETTABLE)
                         + " (see jaxplan.realtime.Config; replan.* are planner.ReplanParams)")
 
 
 #: the numeric loop settings ``--set`` may change (the traced fields of realtime.Config)
 SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap", "fallback_hysteresis",
-            "fallback_velocity_decay",
+            "fallback_velocity_decay", "hold_braking",
             "kf_gate", "replan.margin", "replan.k_sigma",
             "replan.limit_scale", "replan.self_margin", "replan.ssm_time")
 
 
-def settings(args) -> dict[str, float]:
+#: the settings of SETTABLE that are bools (``--set hold_braking=false``)
+_BOOLEAN = ("hold_braking",)
+
+
+def settings(args) -> dict[str, float | bool]:
     """``--set NAME=VALUE`` options as ``{name: value}`` (ValueError naming the bad one)."""
     out = {}
     for item in args.set:
         name, eq, value = str(item).partition("=")
         if not eq or name not in SETTABLE:
             raise ValueError(f"--set must be NAME=VALUE with NAME one of {', '.join(SETTABLE)}, got {item!r}")
+        if name in _BOOLEAN:
+            if value.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(f"--set {name} must be true or false (or 1 / 0), got {value!r}")
+            out[name] = value.lower() in ("true", "1")
+            continue
         try:
             out[name] = float(value)
         except ValueError:

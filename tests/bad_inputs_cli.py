@@ -206,6 +206,8 @@ CASES += [
     _in_tmp("cli/sweep-set-unknown", [*SWEEP, "--set", "swarm=3"], "--set", "NAME=VALUE with NAME one of"),
     _in_tmp("cli/sweep-set-not-a-number", [*SWEEP, "--set", "trigger_margin=wide"], "--set trigger_margin",
             "a number"),
+    _in_tmp("cli/sweep-set-hold-braking-not-a-bool", [*SWEEP, "--set", "hold_braking=2"], "--set hold_braking",
+            "true or false"),
     _in_tmp("cli/sweep-set-out-of-range", [*SWEEP, "--set", "replan.limit_scale=1.5"],
             "Config.replan.limit_scale", "<= 1.0"),
     _in_tmp("cli/sweep-bucket-without-compact", [*SWEEP, "--bucket", "2"], "--bucket", "compact only"),

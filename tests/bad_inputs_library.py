@@ -303,6 +303,8 @@ def _uf_family_keeps_float32():
 
 GATE = [
     rejects("library/config-kf-gate-zero", lambda: realtime.Config(kf_gate=0.0), "Config.kf_gate", "> 0"),
+    rejects("library/config-hold-braking-not-a-bool", lambda: realtime.Config(hold_braking=1.0),
+            "Config.hold_braking", "a bool"),
     rejects("library/config-kf-gate-nan", lambda: realtime.Config(kf_gate=float("nan")), "Config.kf_gate", "> 0"),
     rejects("library/config-kf-restart-after-zero", lambda: realtime.Config(kf_restart_after=0),
             "Config.kf_restart_after", ">= 1"),

@@ -300,3 +300,44 @@ def test_damped_forecast_against_an_ode_solver():
     np.testing.assert_allclose(far[0], xs[0] + xs[1] / lv + xs[2] / (lv * la), atol=1e-9)
     assert np.all(np.linalg.eigvalsh(np.asarray(covs)) > 0)
     assert np.isnan(kalman.damped_forecast(2.0, x, P, jnp.array([-0.1]))[0]).all()
+
+
+def test_hold_braking_stops_a_braking_obstacle_where_it_comes_to_rest():
+    """With ``hold_braking``, the forecast (scipy's ODE solution on a fine grid) is held from the
+    first grid time at which the velocity points against the current one; an obstacle speeding
+    up is not touched, and the covariance never is."""
+    from scipy.integrate import solve_ivp
+
+    from jaxplan.prediction import kalman
+
+    lv, la = 2.0, 2.0
+    times = np.linspace(0.0, 3.0, 25)
+    P = jnp.eye(9) * 0.01
+
+    def solved(x):
+        def rhs(_, y):
+            p, v, a = y.reshape(3, 3)
+            return np.concatenate([v, a - lv * v, -la * a])
+        return solve_ivp(rhs, (0.0, 3.0), np.asarray(x).reshape(3, 3).ravel(), t_eval=times,
+                         rtol=1e-11, atol=1e-13).y
+
+    # a hand at the end of a withdrawal: moving out at 0.1 m/s, braking at 2 m/s^2
+    braking = jnp.asarray([0.9, -0.1, 0.25, 0.1, 0.0, 0.0, -2.0, 0.0, 0.0])
+    y = solved(braking)
+    flip = int(np.argmax(y[3:6].T @ np.asarray(braking[3:6]) < 0))
+    assert 0 < flip < len(times) - 1
+    want = y[:3].T.copy()
+    want[flip:] = want[flip]
+    got, covs = kalman.damped_forecast(2.0, braking, P, jnp.asarray(times), velocity_decay=lv,
+                                       accel_decay=la, hold_braking=True)
+    np.testing.assert_allclose(np.asarray(got), want, atol=1e-8)
+    plain, covs0 = kalman.damped_forecast(2.0, braking, P, jnp.asarray(times), velocity_decay=lv, accel_decay=la)
+    np.testing.assert_allclose(np.asarray(covs), np.asarray(covs0), atol=0)
+    assert plain[-1, 0] < got[-1, 0] - 0.3  # without the hold it comes back in by ~a / (lv la)
+    # speeding up, or at rest: the same as without the hold (also under jit, traced flag)
+    going = braking.at[6].set(2.0)
+    held = jax.jit(lambda x, h: kalman.damped_forecast(2.0, x, P, jnp.asarray(times), velocity_decay=lv,
+                                                       accel_decay=la, hold_braking=h)[0])
+    np.testing.assert_allclose(np.asarray(held(going, True)), solved(going)[:3].T, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(held(jnp.zeros(9), True)), 0.0, atol=0)
+    np.testing.assert_allclose(np.asarray(held(braking, True)), want, atol=1e-8)

@@ -13,7 +13,7 @@ for part in "$@"; do
   case $part in
     replan) timeout 280 python3 -m jaxplan.cli bench-replan --float32 --no-baseline --parts kernel,replan,batch \
               --problems 1,1024,16384 --runs 20 --out "$OUT/replan_gpu.json" ;;
-    realtime) timeout 400 python3 -m jaxplan.cli bench-realtime --float32 --scenarios random --batches 512,4096 \
+    realtime) timeout 300 python3 -m jaxplan.cli bench-realtime --float32 --scenarios random --batches 512,4096 \
               --modes vmap,compact --frames 90 --repeats 1 --out "$OUT/realtime_gpu.json" ;;
     sweep) timeout 550 python3 -m jaxplan.cli sweep --float32 --scenarios 1024 --seed 5000 --chunk 1024 \
               --batch-mode compact --workers 16 --sim-rate 200 --out "$OUT/sweep_gpu" ;;

@@ -156,18 +156,26 @@ def damped_transition(t: jax.Array, velocity_decay=0.0, accel_decay=0.0) -> jax.
 
 
 def damped_forecast(jerk_std, x: jax.Array, P: jax.Array, times: jax.Array, *,
-                    velocity_decay=0.0, accel_decay=0.0) -> tuple[jax.Array, jax.Array]:
+                    velocity_decay=0.0, accel_decay=0.0, hold_braking=False) -> tuple[jax.Array, jax.Array]:
     """Position forecast of the filtered CA state under :func:`damped_transition`.
 
     The filter itself stays the paper's constant-acceleration KF (eqs. 3-8); only the
     extrapolation damps. Mean ``Phi(t) x``; covariance ``Phi(t) P Phi(t)^T + Q(t)`` with the
     undamped white-jerk ``Q`` (conservative: damping only shrinks the noise a forecast gathers).
-    With both rates 0 this equals :func:`forecast`.
+    With both rates 0 and ``hold_braking`` off this equals :func:`forecast`.
+
+    ``hold_braking`` (traced bool): a braking obstacle comes to rest. From the first lead time
+    (of ``times``, taken in order) at which the forecast velocity points against the current one
+    (``v(t) . v(0) < 0``), the mean is held where it is at that time. Without it, the acceleration
+    the filter estimates while an obstacle brakes (a hand stopping at the end of a reach, ~2 m/s^2)
+    extrapolates into a motion back the way it came: a withdrawn hand is forecast to come back in
+    by ``a / (velocity_decay * accel_decay)``, tens of centimetres. The covariance is unchanged.
 
     Args:
         jerk_std: the process noise (m s^-2.5). x: (9,) state. P: (9, 9).
-        times: (n,) lead times (s) >= 0 (NaN for negative ones).
+        times: (n,) lead times (s) >= 0 (NaN for negative ones), increasing.
         velocity_decay, accel_decay: rates (1/s), >= 0, traced.
+        hold_braking: bool (traced).
 
     Returns:
         ``means`` (n, 3) (m) and ``covs`` (n, 3, 3) (m^2).
@@ -180,6 +188,11 @@ def damped_forecast(jerk_std, x: jax.Array, P: jax.Array, times: jax.Array, *,
 
     times = jnp.asarray(times, dtype=x.dtype)
     means, covs = jax.vmap(one)(jnp.maximum(times, 0.0))
+    reversed_ = means[:, _DIM:2 * _DIM] @ x[_DIM:2 * _DIM] < 0  # (n,)
+    first = jnp.argmax(reversed_)
+    held = jnp.where((jnp.arange(times.shape[0]) >= first)[:, None] & jnp.any(reversed_),
+                     means[first, :_DIM], means[:, :_DIM])
+    means = means.at[:, :_DIM].set(jnp.where(jnp.asarray(hold_braking), held, means[:, :_DIM]))
     bad = times < 0
     means = jnp.where(bad[:, None], jnp.nan, means)[:, :_DIM]
     covs = jnp.where(bad[:, None, None], jnp.nan, covs)[:, :_DIM, :_DIM]

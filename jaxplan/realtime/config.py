@@ -44,7 +44,7 @@ def _default_replan() -> planner.ReplanParams:
 class Config:
     """Settings of the loop. Traced (sweepable without a new compile): ``replan``,
     ``trigger_margin``, ``jerk_std``, ``velocity_decay``, ``accel_decay``, ``sigma_cap``,
-    ``fallback_hysteresis``, ``fallback_velocity_decay``, ``opt``.
+    ``fallback_hysteresis``, ``fallback_velocity_decay``, ``hold_braking``, ``opt``.
     Static: everything that sets a shape or picks code, and the model constants ``meas_std`` and
     ``t_max``.
 
@@ -66,6 +66,11 @@ class Config:
             against (default 0: the obstacle keeps its velocity, as ISO/TS 15066 speed and
             separation monitoring assumes of a person; the optimiser's plans keep
             ``velocity_decay``).
+        hold_braking: a braking obstacle comes to rest in the forecasts (traced bool, default
+            True): from the first lead time at which the extrapolated velocity points against
+            the current one, the forecast holds the obstacle there
+            (:func:`jaxplan.prediction.damped_forecast`). False is the plain damped
+            extrapolation, in which a hand that stops after withdrawing is forecast to come back.
         opt: the optimiser's ``Params`` (default: the module's defaults).
         optimizer: a name of :data:`jaxplan.moo.OPTIMIZERS` ("r2smmopso", "mmopso", ...).
         prediction: "kf" (Kalman forecast) or "static" (obstacle held at its last measurement).
@@ -121,6 +126,7 @@ class Config:
     sigma_cap: Any = 0.02
     fallback_hysteresis: Any = 1.25
     fallback_velocity_decay: Any = 0.0
+    hold_braking: Any = True
     opt: Any = None
     optimizer: str = static_field("r2smmopso")
     prediction: str = static_field("kf")
@@ -179,6 +185,9 @@ class Config:
             if _host_value(v):
                 floating_or_int(f"Config.{name}", v)
                 in_range(f"Config.{name}", v, 0.0, lo_open=lo_open, unit=unit)
+        if _host_value(self.hold_braking) and (isinstance(self.hold_braking, str)
+                                                or np.asarray(self.hold_braking).dtype != np.bool_):
+            raise bad_value("Config.hold_braking", self.hold_braking, "a bool (traced: a study may vmap over it)")
         if _host_value(self.kf_gate):
             floating_or_int("Config.kf_gate", self.kf_gate)
             if not float(np.asarray(self.kf_gate)) > 0:  # inf allowed: no gate

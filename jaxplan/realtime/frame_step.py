@@ -99,7 +99,8 @@ def _forecast(loop: Loop, tracks: kalman.TrackState, last_z, scenario: Scenario,
         P = jnp.where(started[:, None, None], tracks.P, jnp.eye(9, dtype=dtype))
         def extrapolate(decay):
             return jax.vmap(lambda xi, Pi: kalman.damped_forecast(
-                cfg.jerk_std, xi, Pi, lead, velocity_decay=decay, accel_decay=cfg.accel_decay))(x, P)
+                cfg.jerk_std, xi, Pi, lead, velocity_decay=decay, accel_decay=cfg.accel_decay,
+                hold_braking=cfg.hold_braking))(x, P)
 
         means, covs = extrapolate(cfg.velocity_decay)
         fb_means, _ = extrapolate(cfg.fallback_velocity_decay)
