@@ -44,7 +44,8 @@ def _default_replan() -> planner.ReplanParams:
 class Config:
     """Settings of the loop. Traced (sweepable without a new compile): ``replan``,
     ``trigger_margin``, ``jerk_std``, ``velocity_decay``, ``accel_decay``, ``sigma_cap``,
-    ``fallback_hysteresis``, ``fallback_velocity_decay``, ``hold_braking``, ``opt``.
+    ``fallback_hysteresis``, ``fallback_velocity_decay``, ``hold_braking``, ``choice_weights``,
+    ``opt``.
     Static: everything that sets a shape or picks code, and the model constants ``meas_std`` and
     ``t_max``.
 
@@ -71,6 +72,10 @@ class Config:
             the current one, the forecast holds the obstacle there
             (:func:`jaxplan.prediction.damped_forecast`). False is the plain damped
             extrapolation, in which a hand that stops after withdrawing is forecast to come back.
+        choice_weights: the weights ``(S1, S2, S3)`` of the rule that picks the plan to execute
+            from the archive (:func:`jaxplan.planner.choose`: normalised Tchebycheff, traced;
+            three finite numbers >= 0, not all 0). Equal weights pick the member nearest the
+            ideal point; a larger S1 weight prefers faster plans.
         opt: the optimiser's ``Params`` (default: the module's defaults).
         optimizer: a name of :data:`jaxplan.moo.OPTIMIZERS` ("r2smmopso", "mmopso", ...).
         prediction: "kf" (Kalman forecast) or "static" (obstacle held at its last measurement).
@@ -127,6 +132,7 @@ class Config:
     fallback_hysteresis: Any = 1.25
     fallback_velocity_decay: Any = 0.0
     hold_braking: Any = True
+    choice_weights: Any = (1.0, 1.0, 1.0)
     opt: Any = None
     optimizer: str = static_field("r2smmopso")
     prediction: str = static_field("kf")
@@ -188,6 +194,11 @@ class Config:
         if _host_value(self.hold_braking) and (isinstance(self.hold_braking, str)
                                                 or np.asarray(self.hold_braking).dtype != np.bool_):
             raise bad_value("Config.hold_braking", self.hold_braking, "a bool (traced: a study may vmap over it)")
+        w = self.choice_weights
+        if isinstance(w, (tuple, list)) and all(_host_value(v) for v in w) or _host_value(w):
+            arr = np.asarray(w, dtype=float) if not isinstance(w, str) else None
+            if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)) or np.any(arr < 0) or not np.any(arr > 0):
+                raise bad_value("Config.choice_weights", w, "three finite numbers >= 0 (S1, S2, S3), not all 0")
         if _host_value(self.kf_gate):
             floating_or_int("Config.kf_gate", self.kf_gate)
             if not float(np.asarray(self.kf_gate)) > 0:  # inf allowed: no gate

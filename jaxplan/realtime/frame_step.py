@@ -197,7 +197,7 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
         key, mproblem, cfg.optimizer_params(), num_particles=cfg.num_particles,
         archive_size=cfg.archive_size, num_iterations=cfg.num_iterations, x0=x0, x0_valid=v0)
     X, F, valid = moo.archive(opt_state)
-    i, feasible = planner.choose(F, opt_state.archive.violation, valid)
+    i, feasible = planner.choose(F, opt_state.archive.violation, valid, jnp.asarray(cfg.choice_weights, F.dtype))
     x = X[i]
     new_plan = planner.decode(problem, x)
     stop, _, stop_score = fallback_choice(fb_problem, cfg.num_segments, cfg.replan.limit_scale,
