@@ -1,10 +1,9 @@
 """A plain numpy + C MuJoCo baseline of :func:`jaxplan.planner.evaluate_plan`, batched over plans.
 
-What a user would write in an afternoon without JAX, for benchmarks against the JAX kernel:
-the same numbers (``tests/test_numpy_baseline.py``: to 1e-6; S2 of a few plans in a hundred by up
-to ~3e-5, where the rounding noise of the velocity at the plan's rest end has the other sign and
-flips ``abs_integral``'s rule on the last pair), numpy broadcasting over the N plans, and one C
-``mujoco.mj_inverse`` per state (a loop over N * K * num_nodes states, the only loop over data).
+What a user would write in an afternoon without JAX, for benchmarks against the JAX kernel: the
+same numbers (``tests/test_numpy_baseline.py``: to 1e-6; S2 of a few plans in a hundred by ~3e-5,
+the sign of rounding noise at the rest end flipping ``abs_integral``'s rule), numpy over the N
+plans, one C ``mujoco.mj_inverse`` per state (N * K * num_nodes: the only loop over data).
 
 - S1 total time (s); S3 exact RMS jerk (rad/s^3) (``objectives.total_time``, ``jerk_rms``);
 - S2 energy (J), ``objectives.energy`` method ``"interp"``: torques at the ``num_nodes``
@@ -19,11 +18,11 @@ flips ``abs_integral``'s rule on the last pair), numpy broadcasting over the N p
   sample's absolute time (held beyond the grid), radii inflated by ``k_sigma * sigma``;
   capsule-capsule distances to the static obstacles and between the self pairs (``geometry``'s
   branch-free closest points and degeneracy thresholds); masks;
-- the violation total as ``Violations.total`` (``bounds`` = 0: a plan has no decision vector);
-  NaN in F or in the total becomes +inf. (All per plan, as ``evaluate_plan``.)
+- the jerk jump at the start (``6 a3`` of the first segment against ``qddd0``); the total as
+  ``Violations.total`` (``bounds`` = 0: a plan has no decision vector); NaN -> +inf. Per plan.
 
-Float64 throughout, whatever the problem's dtype. :func:`host_problem` reads the problem out
-once (and builds the MuJoCo model), so that a timed call is the evaluation only.
+Float64 throughout. :func:`host_problem` reads the problem out once (and builds the MuJoCo
+model), so that a timed call is the evaluation only.
 """
 
 from __future__ import annotations
@@ -39,7 +38,7 @@ __all__ = ["HostProblem", "host_problem", "evaluate_plans", "evaluate_plans_full
 _F = np.float64
 _EPS2 = float(np.finfo(_F).eps) ** 2  # geometry's relative degeneracy threshold (float64)
 _FLOOR = float(np.finfo(_F).tiny) ** 0.5  # and its absolute one
-_KINDS = ("position", "velocity", "acceleration", "jerk", "clearance", "self_collision", "bounds")
+_KINDS = ("position", "velocity", "acceleration", "jerk", "clearance", "self_collision", "bounds", "jerk_jump")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,8 +50,7 @@ class HostProblem:
     ``self_i, self_j`` (P,) int. Forecast: ``fc_times`` (G >= 2,), ``fc_means`` (G, O, 3) (time
     first), ``fc_sigma`` (G, O), ``fc_radius``, ``fc_mask`` (O,). Static obstacles ``st_a, st_b``
     (S, 3), ``st_r``, ``st_mask`` (S,). Params and counts as in the problem; ``lagrange``
-    ``(num_fine + 1, num_nodes)`` and ``gl_nodes`` ``(num_nodes,)``; ``mj`` (MjModel, MjData).
-    """
+    ``(num_fine + 1, num_nodes)``, ``gl_nodes`` ``(num_nodes,)``, ``mj``; ``qddd0`` (6,) jerk."""
 
     dh_d: np.ndarray
     dh_a: np.ndarray
@@ -83,6 +81,8 @@ class HostProblem:
     self_margin: float
     limit_scale: float
     length_scale: float
+    jerk_jump: float
+    qddd0: np.ndarray
     num_samples: int
     num_nodes: int
     num_fine: int
@@ -144,6 +144,7 @@ def host_problem(problem, mj=None) -> HostProblem:
         st_a=f(st.a), st_b=f(st.b), st_r=f(st.radius), st_mask=np.asarray(st.mask, bool),
         margin=float(p.margin), k_sigma=float(p.k_sigma), self_margin=float(p.self_margin),
         limit_scale=float(p.limit_scale), length_scale=float(p.length_scale),
+        jerk_jump=float(p.jerk_jump), qddd0=f(problem.qddd0),
         num_samples=int(problem.num_samples), num_nodes=int(problem.num_nodes),
         num_fine=int(problem.num_fine), per_joint=bool(problem.per_joint),
         gl_nodes=nodes, lagrange=lagrange_matrix(nodes, np.linspace(0.0, 1.0, problem.num_fine + 1)),
@@ -320,11 +321,8 @@ def capsule_capsule(a1, b1, r1, a2, b2, r2) -> np.ndarray:
 
 
 def clearances(hp: HostProblem, q: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Smallest obstacle and self clearance (m) per plan over its samples ``q (N, M, 6), t (N, M)``.
-
-    Obstacles: the forecast spheres at each sample's time and the static capsules, masked; +inf
-    where there is none (no self pair). Returns ``(min_obs (N,), min_self (N,))``.
-    """
+    """``(min_obs (N,), min_self (N,))`` (m) over samples ``q (N, M, 6), t (N, M)``: the forecast
+    spheres at each sample's time and the static capsules, masked; +inf where none (no self pair)."""
     a, b = capsules_world(hp, q)  # (N, M, C, 3)
     A, B, R = a[..., :, None, :], b[..., :, None, :], hp.cap_r[:, None]
     centres, radii = forecast_at(hp, t)  # (N, M, O, 3), (N, M, O)
@@ -350,8 +348,8 @@ def evaluate_plans_full(problem, coeffs, durations, mj=None) -> dict[str, np.nda
     """:func:`evaluate_plans` with everything ``evaluate_plan``'s ``Evaluation`` holds.
 
     Returns:
-        dict with ``F (N, 3)``, ``violation (N,)``, ``kinds`` (dict of the seven
-        ``Violations`` fields, each ``(N,)``), ``min_clearance (N,)``, ``min_self_clearance (N,)``.
+        dict: ``F (N, 3)``, ``violation``, ``kinds`` (the ``Violations`` fields), ``min_clearance``,
+        ``min_self_clearance``, each ``(N,)``.
     """
     hp = problem if isinstance(problem, HostProblem) else host_problem(problem, mj)
     if mj is None:
@@ -374,6 +372,8 @@ def evaluate_plans_full(problem, coeffs, durations, mj=None) -> dict[str, np.nda
     kinds["clearance"] = np.maximum(hp.margin - min_obs, 0.0) / hp.length_scale
     kinds["self_collision"] = np.maximum(hp.self_margin - min_self, 0.0) / hp.length_scale
     kinds["bounds"] = np.zeros(N)
+    jump = np.abs(6.0 * coeffs[:, 0, :, 3] - hp.qddd0) / hp.qddd_max - hp.jerk_jump  # 6 a3: jerk at 0
+    kinds["jerk_jump"] = np.max(np.maximum(jump, 0.0), axis=-1)
     total = sum(kinds[k] for k in _KINDS)  # Violations.total: a sum over its fields in order
     return {"F": _nan_to_inf(np.stack([s1, s2, s3], axis=-1)), "violation": _nan_to_inf(total),
             "kinds": kinds, "min_clearance": min_obs, "min_self_clearance": min_self}
@@ -388,13 +388,12 @@ def evaluate_plans(problem, coeffs, durations, mj=None) -> tuple[np.ndarray, np.
         coeffs: ``(N, K, 6, 6)`` quintic coefficients (segment, joint, a0..a5) in each segment's
             local time, as ``jaxplan.trajectory.Plan.coeffs`` stacked over plans (rad, s).
         durations: ``(N, K)`` segment durations (s), > 0.
-        mj: optional ``(mujoco.MjModel, mujoco.MjData)`` used for ``mj_inverse``, constraints
-            disabled (see :func:`host_problem`); default the host problem's
-            (``jaxplan.dynamics.mj_model(problem.robot)`` with ``mjDSBL_CONSTRAINT``).
+        mj: optional ``(mujoco.MjModel, mujoco.MjData)`` for ``mj_inverse``, constraints
+            disabled (:func:`host_problem`); default the host problem's.
 
     Returns:
-        ``F (N, 3)`` = (S1 s, S2 J, S3 rad/s^3) and ``violation (N,)`` (0 = feasible; the sum of
-        the normalised kinds of ``jaxplan.planner.Violations``, ``bounds`` = 0); NaN -> +inf.
+        ``F (N, 3)`` = (S1 s, S2 J, S3 rad/s^3) and ``violation (N,)`` (0 = feasible, the sum of
+        ``jaxplan.planner.Violations``' kinds); NaN -> +inf.
     """
     out = evaluate_plans_full(problem, coeffs, durations, mj)
     return out["F"], out["violation"]

@@ -9,6 +9,7 @@ compared. One jit compile of ``vmap(evaluate_full)``; 7 plans.
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 
 jax.config.update("jax_enable_x64", True)
 
@@ -31,7 +32,7 @@ def _problem():
     static = Obstacles.capsules([[0.30, -0.15, 0.0], [0.37, 0.06, 0.21]],
                                 [[0.30, -0.15, 0.5], [0.37, 0.06, 0.21]], [0.03, 0.3],
                                 mask=[True, False])  # the masked one would touch every plan
-    params = planner.ReplanParams(margin=0.02, k_sigma=2.0, self_margin=0.01)
+    params = planner.ReplanParams(margin=0.02, k_sigma=2.0, self_margin=0.01, jerk_jump=0.5)
     base = scenarios.example_problem(ROBOT, static=static, params=params)
     centre = np.asarray(base.forecast.means)[0, 0]
     times = np.array([0.0, 1.5, 3.0])  # plans last 1.5 to 13 s: held beyond 3 s
@@ -40,7 +41,8 @@ def _problem():
     covs = (np.array([0.0, 1.0, 2.0])[:, None, None] * 1e-4 * np.eye(3)) + np.zeros((2, 3, 1, 1))
     fc = planner.make_forecast(times, means, [0.05, 0.4], covs=covs, mask=[True, False],
                                dtype=ROBOT.dtype)
-    return dataclasses.replace(base, forecast=fc)
+    qddd0 = jnp.asarray([3.0, -2.0, 0.0, 1.0, -4.0, 0.5], ROBOT.dtype)  # rad/s^3: an executing jerk
+    return dataclasses.replace(base, forecast=fc, qddd0=qddd0)
 
 
 @pytest.fixture(scope="module")
@@ -78,8 +80,11 @@ def test_the_comparison_can_fail(case):
     _, hp, plans, ev = case
     kinds = ev.kinds
     assert np.any(np.asarray(ev.violation) > 0)
-    for k in ("position", "velocity", "clearance", "self_collision"):
+    for k in ("position", "velocity", "clearance", "self_collision", "jerk_jump"):
         assert np.any(np.asarray(getattr(kinds, k)) > 0), k
+    # the executing jerk counts: without it the jump kind differs
+    still = nb.evaluate_plans_full(dataclasses.replace(hp, qddd0=np.zeros(6)), plans.coeffs, plans.durations)
+    assert not _close(still["kinds"]["jerk_jump"], kinds.jerk_jump)
     none = np.zeros(0, int)
     broken = {
         "no self pairs": dict(self_i=none, self_j=none),

@@ -237,7 +237,7 @@ def test_known_velocity_violation_and_zero_inside_limits():
     problem = _one_segment_problem(q0, qg)  # obstacles far from this move
     ev = EV_FULL(problem, np.array([T]))
     np.testing.assert_allclose(ev.kinds.velocity, 0.2, atol=1e-9)
-    for kind in ("position", "acceleration", "jerk", "clearance", "self_collision", "bounds"):
+    for kind in ("position", "acceleration", "jerk", "clearance", "self_collision", "bounds", "jerk_jump"):
         assert float(getattr(ev.kinds, kind)) == 0.0, kind
     np.testing.assert_allclose(ev.violation, 0.2, atol=1e-9)
     ok = EV_FULL(problem, np.array([1.3 * T]))  # slower: inside every limit
@@ -250,6 +250,33 @@ def test_known_velocity_violation_and_zero_inside_limits():
     width = 10.0 - 0.1
     np.testing.assert_allclose(out.kinds.bounds, 2.0 / width, rtol=1e-12)
     np.testing.assert_allclose(out.F[0], 10.0)
+
+
+def test_jerk_jump_at_the_start_is_counted_against_the_executing_jerk():
+    """A rest-to-rest quintic of height h over T starts with jerk 60 h / T^3 (by hand); the
+    violation is how far its jump from ``qddd0`` exceeds ``jerk_jump`` times Table 2's jerk."""
+    T = 2.0
+    h = 0.4
+    q0, qg = np.zeros(6), np.zeros(6)
+    q0[0], qg[0] = -h / 2, h / 2
+    start = 60.0 * h / T**3  # 3 rad/s^3
+    qddd0 = np.zeros(6)
+    qddd0[0] = -0.5 * float(ROBOT.qddd_max[0])
+    # the default (2) never binds on a plan within the limits from a state within them
+    default = EV_FULL(_one_segment_problem(q0, qg, qddd0=qddd0), np.array([T]))
+    assert float(default.kinds.jerk_jump) == 0.0
+    tight = _one_segment_problem(q0, qg, qddd0=qddd0, params=pl.ReplanParams(jerk_jump=0.25))
+    ev = EV_FULL(tight, np.array([T]))
+    want = (start - qddd0[0]) / float(ROBOT.qddd_max[0]) - 0.25
+    np.testing.assert_allclose(ev.kinds.jerk_jump, want, rtol=1e-9)
+    assert float(ev.violation) >= want
+    # the same jump allowed: feasible; traced (replace_params: no new compile)
+    loose = pl.replace_params(tight, jerk_jump=want + 0.25 + 1e-9)
+    assert float(EV_FULL(loose, np.array([T])).kinds.jerk_jump) == 0.0
+    with pytest.raises(ValueError, match="jerk_jump"):
+        pl.ReplanParams(jerk_jump=-1.0)
+    with pytest.raises(ValueError, match="qddd0"):
+        _one_segment_problem(q0, qg, qddd0=np.full(6, np.nan))
 
 
 # --- batching, NaN safety, recompiles, float32 ---------------------------------------------------

@@ -248,6 +248,11 @@ def test_problem_at_rebuilds_the_replan_problem(robot, crossing):
     if bool(f.replanned[k]):
         F, V = jaxplan.planner.evaluate(problem, f.chosen_x[k])
         np.testing.assert_allclose(np.asarray(F), np.asarray(f.chosen_F[k]), rtol=1e-9)
+    # the executing jerk at adoption: a central difference of the executed acceleration at 1 kHz
+    t, _, _, qdd, _ = trace.executed(rate_hz=1000.0)
+    i = int(round(float(f.t[k + L]) * 1000.0))
+    jerk = (qdd[i - 1] - qdd[i - 3]) / 2e-3  # just before the adopting frame: the old plan
+    np.testing.assert_allclose(np.asarray(problem.qddd0), jerk, atol=0.5)
 
 
 def test_bad_config_raises_value_error(crossing):

@@ -51,7 +51,9 @@ class Violations:
     ``max(0, margin - min clearance) / length_scale`` (with ``ssm_time`` > 0 the minimum is of
     :func:`ssm_clearance`: each pair's clearance less its speed allowance); self_collision: the same with
     ``self_margin``; bounds: the largest excess of x beyond the box, over the box's width
-    (x is clipped into the box before decoding, and flagged here).
+    (x is clipped into the box before decoding, and flagged here); jerk_jump: the largest
+    ``max(0, |qddd(0) - qddd0| / qddd_max - jerk_jump)`` over the joints (the jump at the splice
+    in units of Table 2's jerk, beyond what ``ReplanParams.jerk_jump`` allows).
     """
 
     position: Array
@@ -61,6 +63,7 @@ class Violations:
     clearance: Array
     self_collision: Array
     bounds: Array
+    jerk_jump: Array
 
     def total(self) -> Array:
         return sum(jax.tree_util.tree_leaves(self))
@@ -211,6 +214,8 @@ def evaluate_plan(problem: ReplanProblem, plan: tr.Plan) -> Evaluation:
         clearance=jnp.maximum(p.margin - jnp.minimum(min_obs, min_ssm), 0.0) / p.length_scale,
         self_collision=jnp.maximum(p.self_margin - min_self, 0.0) / p.length_scale,
         bounds=jnp.zeros_like(s1),
+        jerk_jump=jnp.max(jnp.maximum(
+            jnp.abs(states[3][0, 0] - problem.qddd0) / robot.qddd_max - p.jerk_jump, 0.0)),
     )
     F = _nan_to_inf(jnp.stack([s1, s2, s3]))
     return Evaluation(F=F, violation=_nan_to_inf(kinds.total()), kinds=kinds,

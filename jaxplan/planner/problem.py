@@ -46,6 +46,12 @@ class ReplanParams:
         limit_scale: factor on Table 2's velocity, acceleration and jerk limits.
         length_scale: length (m) that normalises clearance violations (a violation of 1 = one
             length_scale too close).
+        jerk_jump: the largest jerk jump at the plan's start, per joint, in units of that
+            joint's Table 2 jerk limit (default 2: never binding, since the executing plan and
+            the new one each keep their jerk within ``limit_scale`` <= 1 of the limit): a plan
+            is feasible only where ``|qddd(0) - qddd0| <= jerk_jump * qddd_max`` (a quintic
+            spline is C2 at a splice; its jerk jumps, and this bounds the jump). 0 asks for a
+            splice continuous in jerk too.
         ssm_time: speed and separation monitoring (s, default 0 = off): at every clearance
             sample, each envelope capsule's clearance to each obstacle must exceed ``margin``
             plus ``ssm_time`` times the robot's own closing speed on that obstacle (m/s; the
@@ -56,7 +62,7 @@ class ReplanParams:
 
     Raises:
         ValueError: (for concrete values; traced ones pass) a value that is not a finite real
-            number, a negative ``margin``, ``k_sigma``, ``self_margin`` or ``ssm_time``, or a ``limit_scale``
+            number, a negative ``margin``, ``k_sigma``, ``self_margin``, ``ssm_time`` or ``jerk_jump``, or a ``limit_scale``
             or ``length_scale`` that is not > 0 (a limit scale <= 0 would pass every plan).
     """
 
@@ -66,6 +72,7 @@ class ReplanParams:
     limit_scale: Array | float = 1.0
     length_scale: Array | float = 0.05
     ssm_time: Array | float = 0.0
+    jerk_jump: Array | float = 2.0
 
     def __post_init__(self):
         for name, lo_open, unit in _PARAM_RULES:
@@ -78,7 +85,8 @@ class ReplanParams:
 #: (field, lower bound 0 open, unit) of :class:`ReplanParams`
 _PARAM_RULES = (("margin", False, "m"), ("k_sigma", False, "forecast sigmas"),
                 ("self_margin", False, "m"), ("limit_scale", True, "factor on Table 2's limits"),
-                ("length_scale", True, "m"), ("ssm_time", False, "s"))
+                ("length_scale", True, "m"), ("ssm_time", False, "s"),
+                ("jerk_jump", False, "factor on Table 2's jerk limits"))
 
 
 def _host_value(v) -> bool:
@@ -97,6 +105,8 @@ class ReplanProblem:
     Attributes:
         robot: the robot model (limits, envelope, dynamics).
         q0, qd0, qdd0: ``(6,)`` current state (rad, rad/s, rad/s^2): the plan starts here.
+        qddd0: ``(6,)`` the executing plan's jerk there (rad/s^3; 0 at rest): the new plan's
+            jerk at its start may differ from it by ``params.jerk_jump`` times Table 2's.
         qg: ``(6,)`` goal configuration (rad): the plan ends here at rest.
         forecast: moving spherical obstacles (:class:`Forecast`).
         static: fixed obstacles (:class:`~jaxplan.envelope.Obstacles`, may be empty).
@@ -113,6 +123,7 @@ class ReplanProblem:
     q0: Array
     qd0: Array
     qdd0: Array
+    qddd0: Array
     qg: Array
     forecast: Forecast
     static: Obstacles
@@ -199,7 +210,7 @@ def _vec(name, v, dtype, robot: Robot | None = None) -> Array:
 _RANGE_TOL = 1e-6  # rad: slack on the joint ranges (limits stored in float32 round by ~1e-7)
 
 
-def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, forecast: Forecast | None = None,
+def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, qddd0=None, forecast: Forecast | None = None,
                  static: Obstacles | None = None, params: ReplanParams | None = None,
                  num_segments: int = 3, t_min: float = 0.1, t_max: float | None = None,
                  via_pad: float = 0.0, num_samples: int = 8,
@@ -216,7 +227,7 @@ def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, forecast: Forecas
     Args:
         robot: the robot.
         q0, qg: ``(6,)`` current and goal configurations (rad), inside the joint ranges.
-        qd0, qdd0: ``(6,)`` current velocity and acceleration (default 0).
+        qd0, qdd0, qddd0: ``(6,)`` current velocity, acceleration and jerk (default 0).
         forecast: moving obstacles (default: none).
         static: fixed obstacles (default: none).
         params: :class:`ReplanParams` (default values there).
@@ -237,7 +248,7 @@ def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, forecast: Forecas
     validate(robot)
     dtype = robot.dtype
     q0, qg = _vec("q0", q0, dtype, robot), _vec("qg", qg, dtype, robot)
-    qd0, qdd0 = _vec("qd0", qd0, dtype), _vec("qdd0", qdd0, dtype)
+    qd0, qdd0, qddd0 = _vec("qd0", qd0, dtype), _vec("qdd0", qdd0, dtype), _vec("qddd0", qddd0, dtype)
     counts = {k: positive_int(k, v) for k, v in (("num_segments", num_segments), ("num_samples", num_samples),
                                                   ("num_nodes", num_nodes), ("num_fine", num_fine))}
     if not isinstance(per_joint, (bool, np.bool_)):
@@ -250,7 +261,7 @@ def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, forecast: Forecas
         raise bad_value("params", type(params), "a jaxplan.planner.ReplanParams")
     params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), params)
     return ReplanProblem(
-        robot=robot, q0=q0, qd0=qd0, qdd0=qdd0, qg=qg, forecast=forecast, static=static,
+        robot=robot, q0=q0, qd0=qd0, qdd0=qdd0, qddd0=qddd0, qg=qg, forecast=forecast, static=static,
         params=params, lower=jnp.asarray(lower, dtype), upper=jnp.asarray(upper, dtype),
         num_segments=K, num_samples=counts["num_samples"], num_nodes=counts["num_nodes"],
         num_fine=counts["num_fine"], per_joint=bool(per_joint),

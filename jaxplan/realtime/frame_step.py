@@ -49,14 +49,15 @@ def _adopt(state: LoopState, t, frame_rate):
                           pending=state.pending & ~due), due
 
 
-def _advance(state: LoopState, t):
-    """1. The robot's state (q, qd, qdd) at ``t`` on the active plan.
+def _advance(state: LoopState, t, with_jerk: bool = False):
+    """1. The robot's state (q, qd, qdd) at ``t`` on the active plan (and its jerk with
+    ``with_jerk``).
 
     The active plan never starts after ``t`` (:func:`_adopt` adopts a plan at its start), so the
     offset is clamped at 0: a start time that differs from ``t`` by a rounding error must not
     read as "before the plan" (which :func:`jaxplan.trajectory.sample` holds at rest)."""
-    q, qd, qdd, _ = (x[0] for x in tr.sample(state.plan, jnp.maximum(t - state.plan_t0, 0.0)[None]))
-    return q, qd, qdd
+    q, qd, qdd, qddd = (x[0] for x in tr.sample(state.plan, jnp.maximum(t - state.plan_t0, 0.0)[None]))
+    return (q, qd, qdd, qddd) if with_jerk else (q, qd, qdd)
 
 
 def _sense(loop: Loop, state: LoopState, inputs: FrameInputs):

@@ -141,13 +141,16 @@ class Loop(NamedTuple):
         return FrameInputs(frame=jnp.arange(F), key=jax.random.split(k_loop, F), z=zs.astype(dtype),
                            R=Rs.astype(dtype))
 
-    def problem(self, scenario: Scenario, q, qd, qdd, forecast: planner.Forecast) -> planner.ReplanProblem:
-        """The re-planning problem from the state (q, qd, qdd) and a forecast (traced)."""
+    def problem(self, scenario: Scenario, q, qd, qdd, forecast: planner.Forecast,
+                qddd=None) -> planner.ReplanProblem:
+        """The re-planning problem from the state (q, qd, qdd), the executing plan's jerk
+        ``qddd`` there (default 0) and a forecast (traced)."""
         K, dtype = self.config.num_segments, self.robot.dtype
         t_hi = _duration_upper(self.robot, q, scenario.q_goal, self.config.t_min)
         upper = self.template.upper.at[-K:].set(t_hi)
-        return dataclasses.replace(self.template, q0=q, qd0=qd, qdd0=qdd, qg=scenario.q_goal.astype(dtype),
-                                   forecast=forecast, upper=upper)
+        qddd = jnp.zeros_like(q) if qddd is None else qddd
+        return dataclasses.replace(self.template, q0=q, qd0=qd, qdd0=qdd, qddd0=qddd,
+                                   qg=scenario.q_goal.astype(dtype), forecast=forecast, upper=upper)
 
     def problem_at(self, trace: Trace, scenario: Scenario, frame: int) -> planner.ReplanProblem:
         """The re-planning problem the loop built at ``frame`` of ``trace`` (state and forecast as
@@ -155,7 +158,9 @@ class Loop(NamedTuple):
 
         With ``replan_latency_frames`` L > 0 its start state is the recorded active plan's state
         L frames after ``frame`` (where the decided plan is adopted) and its forecast the
-        recorded one shifted by L frames, as :meth:`step` builds it.
+        recorded one shifted by L frames, as :meth:`step` builds it. With L = 0 the state is
+        the recorded one and the executing jerk that of the plan active before the frame's
+        decision (the previous frame's; at frame 0 the initial plan's).
         """
         f = jax.tree_util.tree_map(lambda x: x[frame], trace.frames)
         lead, dtype = self.lead_times(), self.robot.dtype
@@ -163,11 +168,17 @@ class Loop(NamedTuple):
         q, qd, qdd = f.q, f.qd, f.qdd
         if self.config.replan_latency_frames:
             plan = tr.Plan(coeffs=f.plan_coeffs, durations=f.plan_durations)
-            q, qd, qdd, _ = (x[0] for x in tr.sample(plan, (f.t + delay - f.plan_t0)[None]))
+            q, qd, qdd, qddd = (x[0] for x in tr.sample(plan, (f.t + delay - f.plan_t0)[None]))
+        elif frame == 0:
+            qddd = tr.sample(initial_plan(self.robot, scenario, self.config), jnp.zeros((1,), dtype))[3][0]
+        else:
+            g = jax.tree_util.tree_map(lambda x: x[frame - 1], trace.frames)
+            plan = tr.Plan(coeffs=g.plan_coeffs, durations=g.plan_durations)
+            qddd = tr.sample(plan, jnp.maximum(f.t - g.plan_t0, 0.0)[None])[3][0]
         fc = planner.Forecast(times=lead - jnp.asarray(delay, dtype), means=f.forecast_means,
                               sigma=f.forecast_sigma, radius=scenario.obstacle_radius.astype(dtype),
                               mask=f.forecast_mask)
-        return self.problem(scenario, q, qd, qdd, fc)
+        return self.problem(scenario, q, qd, qdd, fc, qddd=qddd)
 
     def _adoption_problem(self, state: LoopState, frame, fc: planner.Forecast):
         """The re-planning problem from where the robot will be when its result is adopted,
@@ -178,9 +189,9 @@ class Loop(NamedTuple):
         cfg, dtype = self.config, self.robot.dtype
         delay = cfg.replan_latency_frames / cfg.frame_rate
         t_adopt = (frame + cfg.replan_latency_frames).astype(dtype) / cfg.frame_rate
-        q, qd, qdd = _advance(state, t_adopt)
+        q, qd, qdd, qddd = _advance(state, t_adopt, with_jerk=True)
         fc = dataclasses.replace(fc, times=self.lead_times() - jnp.asarray(delay, dtype))
-        return self.problem(state.scenario, q, qd, qdd, fc), t_adopt
+        return self.problem(state.scenario, q, qd, qdd, fc, qddd=qddd), t_adopt
 
     def step(self, state: LoopState, inputs: FrameInputs) -> tuple[LoopState, Frame]:
         """One camera frame: advance, sense and filter, forecast, check, decide (re-plan or keep).

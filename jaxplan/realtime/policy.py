@@ -37,7 +37,9 @@ def initial_plan(robot: Robot, scenario, config) -> tr.Plan:
     K segments with vias on the straight joint-space line, durations from the limits
     (:func:`jaxplan.trajectory.rest_to_rest_time` over the whole move at ``limit_scale / 2``,
     split evenly, then the whole plan slowed down where its dense samples exceed
-    ``limit_scale`` times Table 2's rates) -- the nominal path the obstacle may cross.
+    ``limit_scale`` times Table 2's rates, and until its jerk at t = 0 is within
+    ``replan.jerk_jump`` times Table 2's, the jump from rest) -- the nominal path the obstacle may
+    cross.
 
     Args:
         robot: the robot. scenario: a :class:`jaxplan.scenarios.Scenario` (its start and goal).
@@ -57,6 +59,11 @@ def initial_plan(robot: Robot, scenario, config) -> tr.Plan:
     lim = tr.limit_violations(robot, *states, scale=config.replan.limit_scale)
     lam = jnp.maximum(jnp.maximum(1.0, 1.0 + lim.velocity),
                       jnp.maximum(jnp.sqrt(1.0 + lim.acceleration), jnp.cbrt(1.0 + lim.jerk)))
+    # the jump from rest (jerk 0) to the plan's first jerk within ReplanParams.jerk_jump of
+    # Table 2's (a positive bound; with the default 2 the limit check above already holds it)
+    jj = config.replan.jerk_jump
+    start_jump = jnp.max(jnp.abs(states[3][0, 0]) / robot.qddd_max)
+    lam = jnp.maximum(lam, jnp.cbrt(jnp.where(jj > 0, start_jump / jnp.where(jj > 0, jj, 1.0), 0.0)))
     return tr.through_vias(qs, z, z, vias, qg, durations * lam)
 
 
