@@ -262,9 +262,10 @@ def test_jerk_jump_at_the_start_is_counted_against_the_executing_jerk():
     start = 60.0 * h / T**3  # 3 rad/s^3
     qddd0 = np.zeros(6)
     qddd0[0] = -0.5 * float(ROBOT.qddd_max[0])
-    # the default (2) never binds on a plan within the limits from a state within them
-    default = EV_FULL(_one_segment_problem(q0, qg, qddd0=qddd0), np.array([T]))
-    assert float(default.kinds.jerk_jump) == 0.0
+    # the default (inf) is off; 2 never binds on a plan within the limits from a state within them
+    for jj in (float("inf"), 2.0):
+        ev = EV_FULL(_one_segment_problem(q0, qg, qddd0=qddd0, params=pl.ReplanParams(jerk_jump=jj)), np.array([T]))
+        assert float(ev.kinds.jerk_jump) == 0.0
     tight = _one_segment_problem(q0, qg, qddd0=qddd0, params=pl.ReplanParams(jerk_jump=0.25))
     ev = EV_FULL(tight, np.array([T]))
     want = (start - qddd0[0]) / float(ROBOT.qddd_max[0]) - 0.25
@@ -273,8 +274,9 @@ def test_jerk_jump_at_the_start_is_counted_against_the_executing_jerk():
     # the same jump allowed: feasible; traced (replace_params: no new compile)
     loose = pl.replace_params(tight, jerk_jump=want + 0.25 + 1e-9)
     assert float(EV_FULL(loose, np.array([T])).kinds.jerk_jump) == 0.0
-    with pytest.raises(ValueError, match="jerk_jump"):
-        pl.ReplanParams(jerk_jump=-1.0)
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="jerk_jump"):
+            pl.ReplanParams(jerk_jump=bad)
     with pytest.raises(ValueError, match="qddd0"):
         _one_segment_problem(q0, qg, qddd0=np.full(6, np.nan))
 

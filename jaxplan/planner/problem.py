@@ -47,11 +47,12 @@ class ReplanParams:
         length_scale: length (m) that normalises clearance violations (a violation of 1 = one
             length_scale too close).
         jerk_jump: the largest jerk jump at the plan's start, per joint, in units of that
-            joint's Table 2 jerk limit (default 2: never binding, since the executing plan and
-            the new one each keep their jerk within ``limit_scale`` <= 1 of the limit): a plan
-            is feasible only where ``|qddd(0) - qddd0| <= jerk_jump * qddd_max`` (a quintic
-            spline is C2 at a splice; its jerk jumps, and this bounds the jump). 0 asks for a
-            splice continuous in jerk too.
+            joint's Table 2 jerk limit (default ``inf``: off; a quintic spline is C2 at a
+            splice, its jerk jumps, and this bounds the jump): a plan is feasible only where
+            ``|qddd(0) - qddd0| <= jerk_jump * qddd_max``. Any value >= 2 only adds to the
+            violation of plans already beyond the jerk limit (the executing plan and the new one
+            each keep their jerk within ``limit_scale`` <= 1 of it); 0 asks for a splice
+            continuous in jerk too.
         ssm_time: speed and separation monitoring (s, default 0 = off): at every clearance
             sample, each envelope capsule's clearance to each obstacle must exceed ``margin``
             plus ``ssm_time`` times the robot's own closing speed on that obstacle (m/s; the
@@ -62,7 +63,7 @@ class ReplanParams:
 
     Raises:
         ValueError: (for concrete values; traced ones pass) a value that is not a finite real
-            number, a negative ``margin``, ``k_sigma``, ``self_margin``, ``ssm_time`` or ``jerk_jump``, or a ``limit_scale``
+            number (``jerk_jump`` may be ``inf``), a negative ``margin``, ``k_sigma``, ``self_margin``, ``ssm_time`` or ``jerk_jump``, or a ``limit_scale``
             or ``length_scale`` that is not > 0 (a limit scale <= 0 would pass every plan).
     """
 
@@ -72,7 +73,7 @@ class ReplanParams:
     limit_scale: Array | float = 1.0
     length_scale: Array | float = 0.05
     ssm_time: Array | float = 0.0
-    jerk_jump: Array | float = 2.0
+    jerk_jump: Array | float = float("inf")
 
     def __post_init__(self):
         for name, lo_open, unit in _PARAM_RULES:
@@ -80,13 +81,17 @@ class ReplanParams:
             if _host_value(v):
                 floating_or_int(f"ReplanParams.{name}", v)
                 in_range(f"ReplanParams.{name}", v, 0.0, lo_open=lo_open, unit=unit)
+        if _host_value(self.jerk_jump):
+            floating_or_int("ReplanParams.jerk_jump", self.jerk_jump)
+            if not np.all(np.asarray(self.jerk_jump, float) >= 0):  # NaN fails too; inf = off
+                raise bad_value("ReplanParams.jerk_jump", self.jerk_jump,
+                                ">= 0 (factor on Table 2's jerk limits; inf = no bound)")
 
 
 #: (field, lower bound 0 open, unit) of :class:`ReplanParams`
 _PARAM_RULES = (("margin", False, "m"), ("k_sigma", False, "forecast sigmas"),
                 ("self_margin", False, "m"), ("limit_scale", True, "factor on Table 2's limits"),
-                ("length_scale", True, "m"), ("ssm_time", False, "s"),
-                ("jerk_jump", False, "factor on Table 2's jerk limits"))
+                ("length_scale", True, "m"), ("ssm_time", False, "s"))
 
 
 def _host_value(v) -> bool:

@@ -60,7 +60,7 @@ def initial_plan(robot: Robot, scenario, config) -> tr.Plan:
     lam = jnp.maximum(jnp.maximum(1.0, 1.0 + lim.velocity),
                       jnp.maximum(jnp.sqrt(1.0 + lim.acceleration), jnp.cbrt(1.0 + lim.jerk)))
     # the jump from rest (jerk 0) to the plan's first jerk within ReplanParams.jerk_jump of
-    # Table 2's (a positive bound; with the default 2 the limit check above already holds it)
+    # Table 2's (a positive bound; the default inf is none, and >= 1 the limit check above holds)
     jj = config.replan.jerk_jump
     start_jump = jnp.max(jnp.abs(states[3][0, 0]) / robot.qddd_max)
     lam = jnp.maximum(lam, jnp.cbrt(jnp.where(jj > 0, start_jump / jnp.where(jj > 0, jj, 1.0), 0.0)))
