@@ -125,7 +125,7 @@ def mission_metrics(trace, scenario, *, sim_rate: float = 1000.0) -> dict:
         "within_limits": rep.within_limits,
         "max_abs_qddd": rep.max_abs_qddd.tolist(),
         **counts,
-        "splice_jump": metrics.splice_jumps(f),
+        "splice_jump": {**metrics.splice_jumps(f), "qddd": metrics.jerk_jumps(f)},
     }
 
 

@@ -128,7 +128,7 @@ def _mission_summary(m: list[dict]) -> dict:
     s["contact_runs"] = sum(x["mujoco_contacts"] > 0 for x in m)
     s["within_limits_runs"] = sum(bool(x["within_limits"]) for x in m)
     s["arrived_runs"] = sum(bool(x["arrived"]) for x in m)
-    s["max_splice_jump"] = {k: max(x["splice_jump"][k] for x in m) for k in ("q", "qd", "qdd")}
+    s["max_splice_jump"] = {k: max(x["splice_jump"][k] for x in m) for k in ("q", "qd", "qdd", "qddd")}
     s["max_abs_qddd"] = float(max(max(x["max_abs_qddd"]) for x in m))
     s["max_abs_qddd_per_joint"] = np.max([x["max_abs_qddd"] for x in m], axis=0).tolist()
     return s
@@ -215,7 +215,8 @@ def _markdown_mission(s: dict, label: str) -> list[str]:
         f"{mi['max_abs_qddd']:.3f} rad/s³; per joint "
         f"{' / '.join(f'{v:.2f}' for v in mi['max_abs_qddd_per_joint'])} rad/s³ against the paper's 5.784); re-plans per run {fmt(*mi['replans'][:2])}, fallback stops "
         f"{fmt(*mi['fallbacks'][:2])}; largest jump at a splice: q {jump['q']:.1e} rad, "
-        f"qd {jump['qd']:.1e} rad/s, qdd {jump['qdd']:.1e} rad/s²; "
+        f"qd {jump['qd']:.1e} rad/s, qdd {jump['qdd']:.1e} rad/s², qddd {jump['qddd']:.1f} rad/s³ "
+        "(a quintic spline is C2: the jerk jumps; `ReplanParams.jerk_jump` bounds it, off by default); "
         f"min true clearance (frame rate, envelope) {fmt_mm(mi['min_true_clearance_m'])} mm.",
         "",
     ]

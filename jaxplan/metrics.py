@@ -20,7 +20,7 @@ from jaxplan import trajectory as tr
 
 __all__ = [
     "arrival_time", "executed_jerk_rms", "jerk_per_joint", "max_abs_per_joint", "plan_switches",
-    "splice_jumps", "loop_counts", "latency_ms", "mean_std",
+    "splice_jumps", "jerk_jumps", "loop_counts", "latency_ms", "mean_std",
 ]
 
 
@@ -118,8 +118,23 @@ def splice_jumps(frames) -> dict[str, float]:
         ``{"q": rad, "qd": rad/s, "qdd": rad/s^2}``: the maximum over switches and joints of the
         absolute jump (0 with no switch).
     """
-    f = frames
     out = {"q": 0.0, "qd": 0.0, "qdd": 0.0}
+    for jump in _switch_jumps(frames):
+        for name, d in zip(("q", "qd", "qdd"), jump):
+            out[name] = max(out[name], float(np.max(d)))
+    return out
+
+
+def jerk_jumps(frames) -> float:
+    """Largest jump of the jerk at a plan switch (rad/s^3, over switches and joints; 0 with no
+    switch), sampled as :func:`splice_jumps` samples q, qd and qdd. A quintic spline is C2, so
+    this is what a splice does jump by (``jaxplan.planner.ReplanParams.jerk_jump`` bounds it)."""
+    return max((float(np.max(jump[3])) for jump in _switch_jumps(frames)), default=0.0)
+
+
+def _switch_jumps(frames):
+    """``|old - new|`` of (q, qd, qdd, qddd), each ``(J,)``, at every plan switch after frame 0."""
+    f = frames
     adopted = getattr(f, "adopted", None)
     switches = plan_switches(f.replanned, f.fallback) if adopted is None else np.flatnonzero(np.asarray(adopted))
     for k in switches:
@@ -130,9 +145,7 @@ def splice_jumps(frames) -> dict[str, float]:
         new = tr.Plan(jnp.asarray(f.plan_coeffs[k]), jnp.asarray(f.plan_durations[k]))
         so = tr.sample(old, tk - f.plan_t0[k - 1])
         sn = tr.sample(new, tk - f.plan_t0[k])
-        for name, a, b in zip(("q", "qd", "qdd"), so, sn):
-            out[name] = max(out[name], float(np.max(np.abs(np.asarray(a) - np.asarray(b)))))
-    return out
+        yield tuple(np.abs(np.asarray(a) - np.asarray(b))[0] for a, b in zip(so, sn))
 
 
 def loop_counts(frames) -> dict[str, Any]:

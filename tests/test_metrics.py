@@ -68,6 +68,11 @@ def test_splice_jumps_are_the_offsets_built_in():
     assert j["q"] == pytest.approx(4e-3, abs=1e-12)
     assert j["qd"] == pytest.approx(2e-2, abs=1e-12)
     assert j["qdd"] == pytest.approx(0.0, abs=1e-12)
+    assert metrics.jerk_jumps(frames) == pytest.approx(0.0, abs=1e-12)  # quadratics: no jerk
+    jerky = frames._replace(plan_coeffs=coeffs.copy())
+    jerky.plan_coeffs[2:, 0, 1, 3] += 0.5  # plan B's cubic term on joint 2: jerk 6 * 0.5 = 3
+    assert metrics.jerk_jumps(jerky) == pytest.approx(3.0, abs=1e-12)
+    assert metrics.splice_jumps(jerky)["q"] == pytest.approx(4e-3, abs=1e-12)
     c = metrics.loop_counts(frames)
     assert c == {"min_true_clearance_m": 0.1, "min_predicted_clearance_m": 0.05, "replans": 1, "fallbacks": 1,
                  "triggered_frames": 2, "first_event_frame": 2, "first_event_t": pytest.approx(0.2)}
