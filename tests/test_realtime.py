@@ -275,6 +275,23 @@ def test_bad_config_raises_value_error(crossing):
         realtime.run(jax.random.PRNGKey(0), sc, realtime.Config(frame_rate=15.0))
 
 
+def test_choice_weights_pick_the_executed_plan(robot, crossing):
+    """``Config.choice_weights`` reaches the choice rule: up to the first optimised re-plan the
+    runs are the same (same key, same archive there), and all weight on S1 (S2) picks a plan at
+    least as fast (frugal) as the equal weights do. Traced: the same compiled run as ``crossing``."""
+    sc, trace = crossing
+    k = int(np.flatnonzero(np.asarray(trace.frames.replanned))[0])
+    base = np.asarray(trace.frames.chosen_F[k])
+    for i, w in ((0, (1.0, 0.0, 0.0)), (1, (0.0, 1.0, 0.0))):
+        f = realtime.run(jax.random.PRNGKey(0), sc, dataclasses.replace(CONFIG, choice_weights=w), robot=robot).frames
+        assert bool(f.replanned[k]) and not np.any(np.asarray(f.replanned[:k]))
+        np.testing.assert_array_equal(np.asarray(f.q[:k + 1]), np.asarray(trace.frames.q[:k + 1]))
+        assert float(f.chosen_F[k][i]) <= base[i] + 1e-12
+        if i == 0:
+            fast = np.asarray(f.chosen_F[k])
+    assert not np.allclose(fast, base) or not np.allclose(np.asarray(f.chosen_F[k]), base)  # some choice changed
+
+
 def test_a_fallback_in_progress_is_kept_under_hysteresis(robot, crossing):
     """With ``fallback_hysteresis`` 0 every fallback frame starts a new stop (the plan's start
     moves on at the next frame); with an infinite factor a stop in progress is never replaced by
