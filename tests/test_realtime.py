@@ -135,6 +135,14 @@ def test_stop_plan_starts_at_the_state_and_ends_at_rest(robot):
     dense = sim.from_plan(plan, 2000.0)
     assert (np.abs(dense.qd).max(0) <= np.asarray(robot.qd_max) * (1 + 1e-6)).all()
     assert (np.abs(dense.qddd).max(0) <= np.asarray(robot.qddd_max) * (1 + 1e-6)).all()
+    # a bound on the jerk jump from the executing jerk: the start's jerk (from the dense
+    # samples, sim.from_plan) keeps to it, and the stop is no shorter than without it
+    qddd = jnp.asarray([-2.0, 1.0, 0.0, 0.5, 0.0, -1.0])
+    held = jax.jit(realtime.stop_plan, static_argnums=4)(robot, q, qd, qdd, 3, qddd=qddd, jerk_jump=0.3)
+    j0 = sim.from_plan(held, 2000.0).qddd[0]
+    assert (np.abs(j0 - np.asarray(qddd)) <= 0.3 * np.asarray(robot.qddd_max) * (1 + 1e-6)).all()
+    assert float(held.durations[0]) >= float(plan.durations[0])
+    assert np.max(np.abs(dense.qddd[0] - np.asarray(qddd)) / np.asarray(robot.qddd_max)) > 0.3  # it binds
 
 
 def test_seed_candidates_lie_in_the_box(robot):

@@ -68,17 +68,20 @@ def initial_plan(robot: Robot, scenario, config) -> tr.Plan:
 
 
 def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, offset=None,
-              carry=1.0) -> tr.Plan:
+              carry=1.0, qddd=None, jerk_jump=float("inf")) -> tr.Plan:
     """The safe fallback: decelerate from (q, qd, qdd) to rest, within the limits where possible.
 
     One quintic to rest at ``q + carry (qd T / 2 + qdd T^2 / 12) + offset`` (``carry`` = 1: the
     stop point of a smooth deceleration; 0: brake and come back to ``q``; moved by ``offset``
     rad, default 0) with the shortest T among 0.1 .. 3 s whose
-    samples respect the rate limits, followed by ``num_segments - 1`` hold segments (to keep the
-    plan's static shape).
+    samples respect the rate limits and whose jerk at the start is within ``jerk_jump`` times
+    Table 2's of the executing jerk ``qddd`` (default 0; ``jerk_jump`` default inf: no bound;
+    :class:`jaxplan.planner.ReplanParams`), followed by ``num_segments - 1`` hold segments (to keep
+    the plan's static shape).
     """
     Ts = jnp.linspace(0.1, 3.0, 30).astype(q.dtype)
     offset = jnp.zeros_like(q) if offset is None else jnp.asarray(offset, q.dtype)
+    qddd = jnp.zeros_like(q) if qddd is None else qddd
 
     def cand(T):
         qf = q + carry * (qd * T / 2 + qdd * T * T / 12) + offset
@@ -87,7 +90,8 @@ def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, offs
         s = jnp.linspace(0.0, 1.0, 17).astype(q.dtype) * T
         _, v, a, j = tr.quintic_eval(c[None], s[:, None])  # (17, 6)
         lim = tr.limit_violations(robot, jnp.broadcast_to(qf, v.shape), v, a, j, scale=limit_scale)
-        bad = lim.velocity + lim.acceleration + lim.jerk
+        jump = jnp.max(jnp.maximum(jnp.abs(j[0] - qddd) / robot.qddd_max - jerk_jump, 0.0))
+        bad = lim.velocity + lim.acceleration + lim.jerk + jump
         return qf, bad
 
     qfs, bad = jax.vmap(cand)(Ts)
@@ -188,7 +192,8 @@ def fallback_choice(problem: planner.ReplanProblem, num_segments: int, limit_sca
     robot = problem.robot
     q, qd, qdd = problem.q0, problem.qd0, problem.qdd0
     lead = problem.forecast.times
-    base = stop_plan(robot, q, qd, qdd, num_segments, limit_scale)
+    jj = dict(qddd=problem.qddd0, jerk_jump=problem.params.jerk_jump)
+    base = stop_plan(robot, q, qd, qdd, num_segments, limit_scale, **jj)
     q_rest = base.coeffs[-1, :, 0]  # the hold segments start (and stay) at the rest point
 
     def worst(qq):
@@ -207,7 +212,7 @@ def fallback_choice(problem: planner.ReplanProblem, num_segments: int, limit_sca
     offsets = jnp.concatenate([offsets, offsets])
 
     def cand(offset, c):
-        plan = stop_plan(robot, q, qd, qdd, num_segments, limit_scale, offset=offset, carry=c)
+        plan = stop_plan(robot, q, qd, qdd, num_segments, limit_scale, offset=offset, carry=c, **jj)
         score, clear = fallback_score(problem, plan)
         return plan, clear, score
 
