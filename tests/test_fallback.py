@@ -134,6 +134,14 @@ def test_initial_plan_is_within_table_2_on_random_moves(robot):
             assert (np.abs(x).max(0) <= scale * np.asarray(limit) * (1 + 2e-3)).all()
         np.testing.assert_allclose(dense.q[0], np.asarray(qs), atol=1e-12)
         np.testing.assert_allclose(dense.q[-1], np.asarray(qg), atol=1e-9)
+    # with a jerk-jump bound the start from rest keeps its first jerk within it (2 kHz samples)
+    held = dataclasses.replace(config, replan=dataclasses.replace(config.replan, jerk_jump=0.2))
+    make = jax.jit(lambda qs, qg: realtime.initial_plan(robot, SimpleNamespace(q_start=qs, q_goal=qg), held))
+    bound = []
+    for qs, qg in zip(batch.q_start[:4], batch.q_goal[:4]):
+        j0 = sim.from_plan(make(qs, qg), 2000.0).qddd[0]
+        bound.append(np.max(np.abs(j0) / np.asarray(robot.qddd_max)))
+    assert max(bound) <= 0.2 * (1 + 1e-6) and max(bound) > 0.15  # held to the bound, and it binds
 
 
 
