@@ -18,7 +18,9 @@ plans, one C ``mujoco.mj_inverse`` per state (N * K * num_nodes: the only loop o
   sample's absolute time (held beyond the grid), radii inflated by ``k_sigma * sigma``;
   capsule-capsule distances to the static obstacles and between the self pairs (``geometry``'s
   branch-free closest points and degeneracy thresholds); masks;
-- the jerk jump at the start (``6 a3`` of the first segment against ``qddd0``); the total as
+- the jerk jump at the start (``6 a3`` of the first segment against ``qddd0``); the start's
+  escape (``planner.escape_shortfall``: per capsule-obstacle pair at four early fractions of the
+  first segment; clearance code in :mod:`experiments._numpy_clearance`); the total as
   ``Violations.total`` (``bounds`` = 0: a plan has no decision vector); NaN -> +inf. Per plan.
 
 Float64 throughout. :func:`host_problem` reads the problem out once (and builds the MuJoCo
@@ -31,14 +33,15 @@ import dataclasses
 
 import numpy as np
 
+from experiments._numpy_clearance import clearances, pair_clearances
 from jaxplan import dynamics, objectives
 
 __all__ = ["HostProblem", "host_problem", "evaluate_plans", "evaluate_plans_full"]
 
 _F = np.float64
-_EPS2 = float(np.finfo(_F).eps) ** 2  # geometry's relative degeneracy threshold (float64)
-_FLOOR = float(np.finfo(_F).tiny) ** 0.5  # and its absolute one
-_KINDS = ("position", "velocity", "acceleration", "jerk", "clearance", "self_collision", "bounds", "jerk_jump")
+_KINDS = ("position", "velocity", "acceleration", "jerk", "clearance", "self_collision", "bounds", "jerk_jump",
+          "escape")
+_ESCAPE = (0.0, 1.0 / 64.0, 1.0 / 32.0, 1.0 / 16.0)  # planner.ESCAPE_FRACTIONS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +85,7 @@ class HostProblem:
     limit_scale: float
     length_scale: float
     jerk_jump: float
+    escape_tol: float
     qddd0: np.ndarray
     num_samples: int
     num_nodes: int
@@ -144,7 +148,7 @@ def host_problem(problem, mj=None) -> HostProblem:
         st_a=f(st.a), st_b=f(st.b), st_r=f(st.radius), st_mask=np.asarray(st.mask, bool),
         margin=float(p.margin), k_sigma=float(p.k_sigma), self_margin=float(p.self_margin),
         limit_scale=float(p.limit_scale), length_scale=float(p.length_scale),
-        jerk_jump=float(p.jerk_jump), qddd0=f(problem.qddd0),
+        jerk_jump=float(p.jerk_jump), escape_tol=float(p.escape_tol), qddd0=f(problem.qddd0),
         num_samples=int(problem.num_samples), num_nodes=int(problem.num_nodes),
         num_fine=int(problem.num_fine), per_joint=bool(problem.per_joint),
         gl_nodes=nodes, lagrange=lagrange_matrix(nodes, np.linspace(0.0, 1.0, problem.num_fine + 1)),
@@ -241,107 +245,22 @@ def energy(hp: HostProblem, mj, coeffs, durations, qd_fine) -> np.ndarray:
     return np.sum(durations * per_seg, axis=-1)
 
 
-# --- clearance: FK, envelope, forecast, distances ---------------------------------------------------
-
-def capsules_world(hp: HostProblem, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Envelope end points ``a, b (..., C, 3)`` (m, base frame) at ``q (..., 6)``: standard DH FK."""
-    R = np.broadcast_to(np.eye(3), q.shape[:-1] + (3, 3))
-    p = np.zeros(q.shape[:-1] + (3,))
-    Rs, ps = [R], [p]
-    ca, sa = np.cos(hp.dh_alpha), np.sin(hp.dh_alpha)
-    for i in range(q.shape[-1]):
-        th = q[..., i] + hp.theta_offset[i]
-        ct, st = np.cos(th), np.sin(th)
-        zero = np.zeros_like(ct)
-        A = np.stack([np.stack([ct, -st * ca[i], st * sa[i]], -1),
-                      np.stack([st, ct * ca[i], -ct * sa[i]], -1),
-                      np.stack([zero, zero + sa[i], zero + ca[i]], -1)], -2)
-        t = np.stack([hp.dh_a[i] * ct, hp.dh_a[i] * st, zero + hp.dh_d[i]], -1)
-        p = np.einsum("...ij,...j->...i", R, t) + p
-        R = R @ A
-        Rs.append(R)
-        ps.append(p)
-    Rc = np.stack(Rs, -3)[..., hp.cap_frame, :, :]  # (..., C, 3, 3)
-    pc = np.stack(ps, -2)[..., hp.cap_frame, :]  # (..., C, 3)
-    a = np.einsum("...cij,cj->...ci", Rc, hp.cap_a) + pc
-    b = np.einsum("...cij,cj->...ci", Rc, hp.cap_b) + pc
-    return a, b
-
-
-def forecast_at(hp: HostProblem, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Forecast centres ``(..., O, 3)`` and inflated radii ``(..., O)`` at absolute times ``t (...)``.
-
-    Linear interpolation in time (as ``jnp.interp``), held beyond the grid's ends; radius
-    ``r + k_sigma * sigma(t)``.
-    """
-    times = hp.fc_times  # (G >= 2,): host_problem doubles a one-point grid
-    i = np.clip(np.searchsorted(times, t, side="right"), 1, times.size - 1)
-    w = ((t - times[i - 1]) / (times[i] - times[i - 1]))[..., None]
-    w = np.where(t[..., None] < times[0], 0.0, np.where(t[..., None] > times[-1], 1.0, w))
-    sigma = hp.fc_sigma[i - 1] + w * (hp.fc_sigma[i] - hp.fc_sigma[i - 1])
-    centres = hp.fc_means[i - 1] + w[..., None] * (hp.fc_means[i] - hp.fc_means[i - 1])
-    return centres, hp.fc_radius + hp.k_sigma * sigma
-
-
-def _dot(x, y):
-    return np.sum(x * y, axis=-1)
-
-
-def _safe_div(num, den, ok):
-    return np.where(ok, num / np.where(ok, den, 1.0), 0.0)
-
-
-def capsule_sphere(a, b, r, c, rs) -> np.ndarray:
-    """Signed distances (m) of capsules ``a, b (..., 3), r (...)`` to spheres ``c (..., 3), rs (...)``
-    (all broadcast): point-segment distance minus both radii (``geometry.capsule_sphere``)."""
-    d, w = b - a, c - a
-    e = _dot(d, d)
-    ok = e > _EPS2 * (e + _dot(w, w)) + _FLOOR
-    t = np.clip(_safe_div(_dot(w, d), e, ok), 0.0, 1.0)
-    return np.linalg.norm(a + t[..., None] * d - c, axis=-1) - r - rs
-
-
-def capsule_capsule(a1, b1, r1, a2, b2, r2) -> np.ndarray:
-    """Signed distances (m) between capsules (all broadcast, points ``(..., 3)``): segment-segment
-    distance minus both radii (``geometry.capsule_capsule``, Ericson's clamping, branch-free)."""
-    d1, d2, r = b1 - a1, b2 - a2, a1 - a2
-    a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
-    c, f = _dot(d1, r), _dot(d2, r)
-    scale = a + e + _dot(r, r)
-    ok1 = a > _EPS2 * scale + _FLOOR
-    ok2 = e > _EPS2 * scale + _FLOOR
-    n = np.cross(d1, d2)
-    den = _dot(n, n)
-    skew = ok1 & ok2 & (den > _EPS2 * a * e + _FLOOR)
-    s0 = np.clip(_safe_div(_dot(np.cross(-r, d2), n), den, skew), 0.0, 1.0)
-    t = np.clip(_safe_div(b * s0 + f, e, ok2), 0.0, 1.0)
-    s = np.clip(_safe_div(b * t - c, a, ok1), 0.0, 1.0)
-    gap = a1 + s[..., None] * d1 - a2 - t[..., None] * d2
-    return np.linalg.norm(gap, axis=-1) - r1 - r2
-
-
-def clearances(hp: HostProblem, q: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(min_obs (N,), min_self (N,))`` (m) over samples ``q (N, M, 6), t (N, M)``: the forecast
-    spheres at each sample's time and the static capsules, masked; +inf where none (no self pair)."""
-    a, b = capsules_world(hp, q)  # (N, M, C, 3)
-    A, B, R = a[..., :, None, :], b[..., :, None, :], hp.cap_r[:, None]
-    centres, radii = forecast_at(hp, t)  # (N, M, O, 3), (N, M, O)
-    d_mov = capsule_sphere(A, B, R, centres[..., None, :, :], radii[..., None, :])  # (N, M, C, O)
-    d_mov = np.where(hp.fc_mask, d_mov, np.inf)
-    d_st = capsule_capsule(A, B, R, hp.st_a, hp.st_b, hp.st_r)  # (N, M, C, S)
-    d_st = np.where(hp.st_mask, d_st, np.inf)
-    N = q.shape[0]
-    min_obs = np.minimum(np.min(d_mov.reshape(N, -1), axis=-1, initial=np.inf),
-                         np.min(d_st.reshape(N, -1), axis=-1, initial=np.inf))
-    i, j = hp.self_i, hp.self_j
-    d_self = capsule_capsule(a[..., i, :], b[..., i, :], hp.cap_r[i], a[..., j, :], b[..., j, :], hp.cap_r[j])
-    return min_obs, np.min(d_self.reshape(N, -1), axis=-1, initial=np.inf)
-
-
 # --- the evaluation ---------------------------------------------------------------------------------
 
 def _nan_to_inf(x: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(x), np.inf, x)
+
+
+def escape(hp: HostProblem, coeffs: np.ndarray, durations: np.ndarray) -> np.ndarray:
+    """``(N,)`` m: ``planner.escape_shortfall`` -- at fractions ``_ESCAPE`` of the first segment, how
+    far a capsule-obstacle pair comes below ``min(margin, its clearance at s = 0) - escape_tol``."""
+    tau = durations[:, :1] * np.asarray(_ESCAPE)  # (N, E): the first segment starts at 0
+    q = quintic(coeffs[:, 0, None], tau[..., None])[0]  # (N, E, 6)
+    d = pair_clearances(hp, q, tau)  # (N, E, C, O + S)
+    floor = np.minimum(hp.margin, d[:, :1]) - hp.escape_tol
+    with np.errstate(invalid="ignore"):
+        short = np.where(np.isfinite(d[:, 1:]) & np.isfinite(floor), floor - d[:, 1:], 0.0)
+    return np.max(np.maximum(short, 0.0).reshape(short.shape[0], -1), axis=-1, initial=0.0)
 
 
 def evaluate_plans_full(problem, coeffs, durations, mj=None) -> dict[str, np.ndarray]:
@@ -374,6 +293,7 @@ def evaluate_plans_full(problem, coeffs, durations, mj=None) -> dict[str, np.nda
     kinds["bounds"] = np.zeros(N)
     jump = np.abs(6.0 * coeffs[:, 0, :, 3] - hp.qddd0) / hp.qddd_max - hp.jerk_jump  # 6 a3: jerk at 0
     kinds["jerk_jump"] = np.max(np.maximum(jump, 0.0), axis=-1)
+    kinds["escape"] = escape(hp, coeffs, durations) / hp.length_scale
     total = sum(kinds[k] for k in _KINDS)  # Violations.total: a sum over its fields in order
     return {"F": _nan_to_inf(np.stack([s1, s2, s3], axis=-1)), "violation": _nan_to_inf(total),
             "kinds": kinds, "min_clearance": min_obs, "min_self_clearance": min_self}

@@ -80,11 +80,14 @@ def test_the_comparison_can_fail(case):
     _, hp, plans, ev = case
     kinds = ev.kinds
     assert np.any(np.asarray(ev.violation) > 0)
-    for k in ("position", "velocity", "clearance", "self_collision", "jerk_jump"):
+    for k in ("position", "velocity", "clearance", "self_collision", "jerk_jump", "escape"):
         assert np.any(np.asarray(getattr(kinds, k)) > 0), k
     # the executing jerk counts: without it the jump kind differs
     still = nb.evaluate_plans_full(dataclasses.replace(hp, qddd0=np.zeros(6)), plans.coeffs, plans.durations)
     assert not _close(still["kinds"]["jerk_jump"], kinds.jerk_jump)
+    # the start's escape counts: turned off, the kind differs
+    off = nb.evaluate_plans_full(dataclasses.replace(hp, escape_tol=np.inf), plans.coeffs, plans.durations)
+    assert not _close(off["kinds"]["escape"], kinds.escape)
     none = np.zeros(0, int)
     broken = {
         "no self pairs": dict(self_i=none, self_j=none),

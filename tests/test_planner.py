@@ -8,16 +8,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import jaxplan
 from jaxplan import objectives as ob
 from jaxplan import planner as pl
 from jaxplan import scenarios
 from jaxplan import trajectory as tr
-from jaxplan.envelope import Obstacles
-from jaxplan.robot import dh_frames_numpy
+from planner_cases import EV_FULL, ROBOT, one_segment_problem
 
-ROBOT = jaxplan.irb120()
-EV_FULL = jax.jit(pl.evaluate_full)
 EV_PARTICLES = pl.evaluate_batch  # the jitted function reference_plan uses: one compile for both
 NUM_PARTICLES = 48  # = reference_plan's default candidate count
 
@@ -63,159 +59,6 @@ def test_evaluate_matches_its_parts_and_jit_equals_eager(example):
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
 
 
-# --- clearance against an independent numpy computation ------------------------------------------
-
-def _np_capsule_point(a, b, r, c):
-    ab = b - a
-    denom = ab @ ab
-    u = 0.0 if denom == 0 else np.clip((c - a) @ ab / denom, 0.0, 1.0)
-    return np.linalg.norm(a + u * ab - c) - r
-
-
-def _np_clearance(q, spheres):
-    """Min over the envelope's capsules of the distance to spheres [(centre, radius)], numpy."""
-    frames = dh_frames_numpy(*(np.asarray(getattr(ROBOT, n)) for n in
-                               ("dh_d", "dh_a", "dh_alpha", "theta_offset")), q)
-    best = np.inf
-    for k, f in enumerate(ROBOT.capsule_frame):
-        R, p = frames[f][:3, :3], frames[f][:3, 3]
-        a = R @ np.asarray(ROBOT.capsule_a[k]) + p
-        b = R @ np.asarray(ROBOT.capsule_b[k]) + p
-        for c, rs in spheres:
-            best = min(best, _np_capsule_point(a, b, float(ROBOT.capsule_radius[k]), c) - rs)
-    return best
-
-
-C0, V_OBS = np.array([0.45, -0.25, 0.45]), np.array([-0.05, 0.1, 0.0])  # moving, linear
-SIGMA_AXES = np.array([0.01, 0.03, 0.02])  # std per axis -> sigma = 0.03 (the largest)
-STATIC_C, STATIC_R, MOVING_R = np.array([0.2, 0.35, 0.25]), 0.06, 0.04
-
-
-def _one_segment_problem(q0, qg, **kwargs):
-    """K = 1 with a moving obstacle (13-point forecast with covariances) and a static sphere."""
-    times = np.linspace(0.0, 6.0, 13)
-    covs = np.broadcast_to(np.diag(SIGMA_AXES**2), (13, 3, 3))
-    fc = pl.make_forecast(times, C0 + times[:, None] * V_OBS, MOVING_R, covs=covs)
-    static = Obstacles.spheres(STATIC_C[None], np.array([STATIC_R]))
-    return pl.make_problem(ROBOT, q0, qg, num_segments=1, t_max=10.0, forecast=fc, static=static,
-                           **kwargs)
-
-
-# Slow (its own compile of the clearance at many configurations); the whole evaluation, clearance
-# kinds included, is also compared with an independent numpy implementation in
-# tests/test_numpy_baseline.py, which CI runs.
-@pytest.mark.slow
-def test_clearance_moving_static_and_inflated_obstacles_match_numpy():
-    q0 = np.array([-0.4, 0.4, 0.5, 0.0, 0.6, -0.4])
-    qg = np.array([0.8, 0.7, 0.3, 0.0, 0.6, 0.8])
-    k = 2.0
-    problem = pl.replace_params(_one_segment_problem(q0, qg), k_sigma=k, margin=0.3)
-    x = np.array([3.0])
-    ev = EV_FULL(problem, x)
-    plan = pl.decode(problem, x)
-    s = np.arange(1, problem.num_samples + 1) / problem.num_samples
-    t, (q, _, _, _) = tr.sample_normalised(plan, s)
-    t, q = np.asarray(t).reshape(-1), np.asarray(q).reshape(-1, 6)
-    r_inflated = MOVING_R + k * SIGMA_AXES.max()
-    ref = min(_np_clearance(q[i], [(C0 + t[i] * V_OBS, r_inflated), (STATIC_C, STATIC_R)])
-              for i in range(t.size))
-    np.testing.assert_allclose(ev.min_clearance, ref, atol=1e-9)
-    assert ref < 0.3  # not vacuous: the margin is violated by a known amount
-    # and the geometry functions of the foundation agree at the same samples
-    direct = min(float(jaxplan.clearance(ROBOT, q[i], Obstacles.spheres(
-        np.stack([C0 + t[i] * V_OBS, STATIC_C]), np.array([r_inflated, STATIC_R]))))
-        for i in range(t.size))
-    np.testing.assert_allclose(ev.min_clearance, direct, atol=1e-9)
-    np.testing.assert_allclose(ev.kinds.clearance, (0.3 - ref) / 0.05, atol=1e-8)
-    self_ref = np.min(np.asarray(jaxplan.envelope.self_clearance(ROBOT, q)))
-    np.testing.assert_allclose(ev.min_self_clearance, self_ref, atol=1e-12)
-    # no inflation: every distance grows by exactly k sigma for the moving obstacle
-    ev0 = EV_FULL(pl.replace_params(problem, k_sigma=0.0), x)
-    ref0 = min(_np_clearance(q[i], [(C0 + t[i] * V_OBS, MOVING_R), (STATIC_C, STATIC_R)])
-               for i in range(t.size))
-    np.testing.assert_allclose(ev0.min_clearance, ref0, atol=1e-9)
-
-
-def test_obstacle_clearances_are_per_obstacle_and_their_minimum_is_clearance_at():
-    """One column per obstacle (the moving one, then the static one), each against the numpy
-    capsule-sphere distance to that obstacle alone; their minimum is ``clearance_at``'s."""
-    q0 = np.array([-0.4, 0.4, 0.5, 0.0, 0.6, -0.4])
-    problem = pl.replace_params(_one_segment_problem(q0, q0), k_sigma=0.0)
-    rng = np.random.default_rng(0)
-    q = q0 + rng.uniform(-0.5, 0.5, (3, 6))
-    t = np.array([0.0, 1.5, 4.0])
-    per = np.asarray(jax.jit(pl.obstacle_clearances)(problem, q, t))
-    assert per.shape == (3, 2)
-    for i in range(3):
-        np.testing.assert_allclose(per[i, 0], _np_clearance(q[i], [(C0 + t[i] * V_OBS, MOVING_R)]), atol=1e-9)
-        np.testing.assert_allclose(per[i, 1], _np_clearance(q[i], [(STATIC_C, STATIC_R)]), atol=1e-9)
-    d_obs, _ = jax.jit(pl.clearance_at)(problem, q, t)
-    np.testing.assert_array_equal(np.asarray(d_obs), per.min(axis=1))
-    pairs = np.asarray(jax.jit(pl.obstacle_clearances, static_argnames="per_capsule")(problem, q, t, per_capsule=True))
-    assert pairs.shape == (3, len(ROBOT.capsule_frame), 2)
-    np.testing.assert_array_equal(pairs.min(axis=1), per)
-
-
-def _np_ssm_clearance(q, qd, spheres, tau, h=1e-6):
-    """min over capsule-sphere pairs of d - tau max(closing, 0), closing by a numpy central
-    difference of the pair's distance along qd (the spheres held still)."""
-    frames = [dh_frames_numpy(*(np.asarray(getattr(ROBOT, n)) for n in
-                                ("dh_d", "dh_a", "dh_alpha", "theta_offset")), qq) for qq in (q, q + h * qd, q - h * qd)]
-    best = np.inf
-    for k, f in enumerate(ROBOT.capsule_frame):
-        ends = [(fr[f][:3, :3] @ np.asarray(ROBOT.capsule_a[k]) + fr[f][:3, 3],
-                 fr[f][:3, :3] @ np.asarray(ROBOT.capsule_b[k]) + fr[f][:3, 3]) for fr in frames]
-        rk = float(ROBOT.capsule_radius[k])
-        for c, rs in spheres:
-            d0, dp, dm = (_np_capsule_point(a, b, rk, c) - rs for a, b in ends)
-            closing = -(dp - dm) / (2 * h)
-            best = min(best, d0 - tau * max(closing, 0.0))
-    return best
-
-
-def test_ssm_clearance_subtracts_the_closing_allowance_per_pair():
-    """``ssm_clearance``: each capsule-obstacle pair's distance less ``ssm_time`` times the
-    robot's closing speed on it, against a numpy central difference; 0 s = ``clearance_at``; in
-    ``evaluate``, the clearance violation of a plan grows with ``ssm_time`` by the same rule."""
-    q0 = np.array([-0.4, 0.4, 0.5, 0.0, 0.6, -0.4])
-    problem = pl.replace_params(_one_segment_problem(q0, q0), k_sigma=0.0, ssm_time=0.3)
-    rng = np.random.default_rng(1)
-    q = q0 + rng.uniform(-0.5, 0.5, (4, 6))
-    qd = rng.uniform(-1.0, 1.0, (4, 6))
-    t = np.array([0.0, 1.0, 2.5, 4.0])
-    got = np.asarray(jax.jit(pl.ssm_clearance)(problem, q, qd, t))
-    for i in range(4):
-        spheres = [(C0 + t[i] * V_OBS, MOVING_R), (STATIC_C, STATIC_R)]
-        np.testing.assert_allclose(got[i], _np_ssm_clearance(q[i], qd[i], spheres, 0.3), atol=1e-7)
-        assert got[i] <= _np_clearance(q[i], spheres) + 1e-12
-    off = pl.replace_params(problem, ssm_time=0.0)
-    np.testing.assert_allclose(np.asarray(jax.jit(pl.ssm_clearance)(off, q, qd, t)),
-                               np.asarray(jax.jit(pl.clearance_at)(off, q, t)[0]), atol=1e-12)
-    # not vacuous: some pair closes, and the allowance moves the minimum
-    assert (got < np.asarray(jax.jit(pl.clearance_at)(off, q, t)[0]) - 1e-3).any()
-
-
-def test_evaluate_counts_the_ssm_allowance():
-    """A one-segment move toward the static sphere: with ``ssm_time`` the clearance violation is
-    ``max(0, margin - min(d - ssm_time closing)) / length_scale`` over the clearance samples."""
-    q0 = np.array([-0.4, 0.4, 0.5, 0.0, 0.6, -0.4])
-    qg = np.array([0.8, 0.7, 0.3, 0.0, 0.6, 0.8])
-    problem = pl.replace_params(_one_segment_problem(q0, qg), k_sigma=0.0, margin=0.3)
-    x = np.array([3.0])
-    plan = pl.decode(problem, x)
-    s = np.arange(1, problem.num_samples + 1) / problem.num_samples
-    t, (q, qd, _, _) = tr.sample_normalised(plan, s)
-    t, q, qd = np.asarray(t).reshape(-1), np.asarray(q).reshape(-1, 6), np.asarray(qd).reshape(-1, 6)
-    base = EV_FULL(problem, x)
-    for tau in (0.0, 0.5):
-        ev = EV_FULL(pl.replace_params(problem, ssm_time=tau), x)
-        ref = min(_np_ssm_clearance(q[i], qd[i], [(C0 + t[i] * V_OBS, MOVING_R), (STATIC_C, STATIC_R)], tau)
-                  for i in range(t.size))
-        np.testing.assert_allclose(ev.kinds.clearance, max(0.0, 0.3 - ref) / 0.05, atol=1e-6)
-        np.testing.assert_allclose(ev.min_clearance, base.min_clearance, atol=1e-12)  # reported unchanged
-    assert float(EV_FULL(pl.replace_params(problem, ssm_time=0.5), x).kinds.clearance) > float(base.kinds.clearance)
-
-
 def test_straight_line_collides_reference_plan_avoids(example):
     x_line = pl.straight_line_x(example)
     ev_line = EV_FULL(example, x_line)
@@ -234,7 +77,7 @@ def test_known_velocity_violation_and_zero_inside_limits():
     h = 1.2 * float(ROBOT.qd_max[0]) * T / 1.875  # rest-to-rest peak velocity = 1.2 qd_max
     q0, qg = np.zeros(6), np.zeros(6)
     q0[0], qg[0] = -h / 2, h / 2
-    problem = _one_segment_problem(q0, qg)  # obstacles far from this move
+    problem = one_segment_problem(q0, qg)  # obstacles far from this move
     ev = EV_FULL(problem, np.array([T]))
     np.testing.assert_allclose(ev.kinds.velocity, 0.2, atol=1e-9)
     for kind in ("position", "acceleration", "jerk", "clearance", "self_collision", "bounds", "jerk_jump"):
@@ -264,9 +107,9 @@ def test_jerk_jump_at_the_start_is_counted_against_the_executing_jerk():
     qddd0[0] = -0.5 * float(ROBOT.qddd_max[0])
     # the default (inf) is off; 2 never binds on a plan within the limits from a state within them
     for jj in (float("inf"), 2.0):
-        ev = EV_FULL(_one_segment_problem(q0, qg, qddd0=qddd0, params=pl.ReplanParams(jerk_jump=jj)), np.array([T]))
+        ev = EV_FULL(one_segment_problem(q0, qg, qddd0=qddd0, params=pl.ReplanParams(jerk_jump=jj)), np.array([T]))
         assert float(ev.kinds.jerk_jump) == 0.0
-    tight = _one_segment_problem(q0, qg, qddd0=qddd0, params=pl.ReplanParams(jerk_jump=0.25))
+    tight = one_segment_problem(q0, qg, qddd0=qddd0, params=pl.ReplanParams(jerk_jump=0.25))
     ev = EV_FULL(tight, np.array([T]))
     want = (start - qddd0[0]) / float(ROBOT.qddd_max[0]) - 0.25
     np.testing.assert_allclose(ev.kinds.jerk_jump, want, rtol=1e-9)
@@ -278,7 +121,7 @@ def test_jerk_jump_at_the_start_is_counted_against_the_executing_jerk():
         with pytest.raises(ValueError, match="jerk_jump"):
             pl.ReplanParams(jerk_jump=bad)
     with pytest.raises(ValueError, match="qddd0"):
-        _one_segment_problem(q0, qg, qddd0=np.full(6, np.nan))
+        one_segment_problem(q0, qg, qddd0=np.full(6, np.nan))
 
 
 # --- batching, NaN safety, recompiles, float32 ---------------------------------------------------

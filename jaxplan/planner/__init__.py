@@ -30,9 +30,11 @@ from __future__ import annotations
 import warnings
 
 from jaxplan.planner.evaluate import (
+    ESCAPE_FRACTIONS,
     Evaluation,
     Violations,
     clearance_at,
+    escape_shortfall,
     obstacle_clearances,
     ssm_clearance,
     evaluate,
@@ -60,7 +62,7 @@ __all__ = [
     "Forecast", "make_forecast",
     "ReplanParams", "ReplanProblem", "bounds", "MIN_DURATION", "decode", "make_problem",
     "replace_params", "problem_axes", "stack_problems",
-    "Violations", "Evaluation", "clearance_at", "obstacle_clearances", "ssm_clearance", "evaluate_plan", "evaluate_full", "evaluate",
+    "Violations", "Evaluation", "ESCAPE_FRACTIONS", "escape_shortfall", "clearance_at", "obstacle_clearances", "ssm_clearance", "evaluate_plan", "evaluate_full", "evaluate",
     "evaluate_batch", "evaluate_problems",
     "LIFT_DIRECTION", "reference_plan", "straight_line_x",
     "choose", "Solution", "solve", "solve_jit",

@@ -16,7 +16,9 @@ calls; it is pure, jittable and vmappable over particles (``x``) and over proble
      obstacle taken at its forecast position at the same absolute time, its radius inflated by
      ``k_sigma * sigma(t)`` (:class:`jaxplan.planner.Forecast`); static obstacles;
      self-collision clearance; with ``ssm_time`` > 0, each pair's clearance less ``ssm_time``
-     times the robot's closing speed on it (:func:`ssm_clearance`).
+     times the robot's closing speed on it (:func:`ssm_clearance`);
+  5. the start (:func:`escape_shortfall`): over the first :data:`ESCAPE_FRACTIONS` of the first
+     segment no capsule-obstacle pair closes in below ``min(margin, its clearance at s = 0)``.
 
 Constraint violation, per kind, normalised to be comparable (:class:`Violations`); the total is
 their sum; 0 means feasible. NaN anywhere in F or the violation becomes +inf.
@@ -37,7 +39,13 @@ from jaxplan.robot import NUM_JOINTS
 
 Array = jax.Array
 
-__all__ = ["Violations", "Evaluation", "clearance_at", "obstacle_clearances", "ssm_clearance", "evaluate_plan", "evaluate_full", "evaluate",
+#: fractions of the first segment where the plan's start is checked (:func:`escape_shortfall`):
+#: s = 0 and three early samples before the first clearance sample (s = 1 / num_samples). A
+#: re-planning loop executes only the first frames of each plan; these are what it executes.
+ESCAPE_FRACTIONS = (0.0, 1.0 / 64.0, 1.0 / 32.0, 1.0 / 16.0)
+
+__all__ = ["Violations", "Evaluation", "ESCAPE_FRACTIONS", "clearance_at", "obstacle_clearances", "ssm_clearance",
+           "escape_shortfall", "evaluate_plan", "evaluate_full", "evaluate",
            "evaluate_batch", "evaluate_problems"]
 
 
@@ -53,7 +61,9 @@ class Violations:
     ``self_margin``; bounds: the largest excess of x beyond the box, over the box's width
     (x is clipped into the box before decoding, and flagged here); jerk_jump: the largest
     ``max(0, |qddd(0) - qddd0| / qddd_max - jerk_jump)`` over the joints (the jump at the splice
-    in units of Table 2's jerk, beyond what ``ReplanParams.jerk_jump`` allows).
+    in units of Table 2's jerk, beyond what ``ReplanParams.jerk_jump`` allows); escape: how far
+    a capsule-obstacle pair comes in at the plan's start below ``min(margin, its clearance at
+    s = 0) - escape_tol``, over ``length_scale`` (:func:`escape_shortfall`).
     """
 
     position: Array
@@ -64,6 +74,7 @@ class Violations:
     self_collision: Array
     bounds: Array
     jerk_jump: Array
+    escape: Array
 
     def total(self) -> Array:
         return sum(jax.tree_util.tree_leaves(self))
@@ -153,6 +164,32 @@ def ssm_clearance(problem: ReplanProblem, q, qd, t) -> Array:
     return jnp.min(eff, axis=(-2, -1), initial=jnp.inf)
 
 
+def escape_shortfall(problem: ReplanProblem, plan: tr.Plan) -> Array:
+    """How far the plan's start closes in on an obstacle it may not close on (m, ``()``, >= 0).
+
+    At the fractions ``s_k`` of :data:`ESCAPE_FRACTIONS` of the first segment (absolute times
+    ``s_k T_1``), with ``d_p(s)`` the clearance of capsule-obstacle pair ``p``
+    (:func:`obstacle_clearances` per capsule: forecast spheres inflated by ``k_sigma`` sigma, and
+    the static obstacles):
+
+    ``max_{k >= 1, p} max(0, min(margin, d_p(0)) - escape_tol - d_p(s_k))``
+
+    A pair outside the margin must stay outside (the clearance constraint at more samples); one
+    inside it (the plan starts there: an obstacle came to the robot) may not come closer: the
+    plan leaves without moving toward the obstacle on the way. A robot that is closing on an
+    obstacle inside the margin has no such plan (the fallback stop brakes it). ``escape_tol =
+    inf`` turns the check off (0).
+    """
+    s = jnp.asarray(ESCAPE_FRACTIONS, plan.coeffs.dtype)
+    tau = plan.durations[0] * s
+    q = tr.quintic_eval(plan.coeffs[0][None], tau[:, None])[0]  # (E, 6): the first segment starts at 0
+    d = obstacle_clearances(problem, q, tau, per_capsule=True)  # (E, C, O + S)
+    p = problem.params
+    floor = jnp.minimum(p.margin, d[0]) - p.escape_tol
+    short = jnp.where(jnp.isfinite(d[1:]) & jnp.isfinite(floor), floor - d[1:], 0.0)
+    return jnp.max(jnp.maximum(short, 0.0), initial=0.0)
+
+
 def clearance_at(problem: ReplanProblem, q, t) -> tuple[Array, Array]:
     """Clearance of configurations ``q (N, 6)`` at absolute times ``t (N,)`` (m).
 
@@ -216,6 +253,7 @@ def evaluate_plan(problem: ReplanProblem, plan: tr.Plan) -> Evaluation:
         bounds=jnp.zeros_like(s1),
         jerk_jump=jnp.max(jnp.maximum(
             jnp.abs(states[3][0, 0] - problem.qddd0) / robot.qddd_max - p.jerk_jump, 0.0)),
+        escape=escape_shortfall(problem, plan) / p.length_scale,
     )
     F = _nan_to_inf(jnp.stack([s1, s2, s3]))
     return Evaluation(F=F, violation=_nan_to_inf(kinds.total()), kinds=kinds,

@@ -60,10 +60,20 @@ class ReplanParams:
             toward an obstacle slows down near it, and a stop from it has room (ISO/TS 15066's
             protective separation distance, with the obstacle's own motion left to the
             forecast). Moving away costs nothing.
+        escape_tol: the plan's start (m, default 0.1 mm; ``inf``: off): at the first
+            :data:`jaxplan.planner.ESCAPE_FRACTIONS` of the first segment no capsule-obstacle
+            pair may come closer than ``min(margin, its clearance at the start) - escape_tol``
+            (the ``escape`` violation kind). A plan that starts inside the margin (an obstacle
+            came to the robot, or the forecast moved) must leave it without closing on any
+            obstacle on the way -- no motion toward a person within the protective distance,
+            as ISO/TS 15066 speed and separation monitoring asks -- rather than close now and
+            promise to leave later (the clearance samples start at s = 1/n); the tolerance
+            keeps a plan from rest from failing on rounding.
 
     Raises:
         ValueError: (for concrete values; traced ones pass) a value that is not a finite real
-            number (``jerk_jump`` may be ``inf``), a negative ``margin``, ``k_sigma``, ``self_margin``, ``ssm_time`` or ``jerk_jump``, or a ``limit_scale``
+            number (``jerk_jump`` and ``escape_tol`` may be ``inf``), a negative ``margin``, ``k_sigma``, ``self_margin``,
+            ``ssm_time``, ``jerk_jump`` or ``escape_tol``, or a ``limit_scale``
             or ``length_scale`` that is not > 0 (a limit scale <= 0 would pass every plan).
     """
 
@@ -74,6 +84,7 @@ class ReplanParams:
     length_scale: Array | float = 0.05
     ssm_time: Array | float = 0.0
     jerk_jump: Array | float = float("inf")
+    escape_tol: Array | float = 1e-4
 
     def __post_init__(self):
         for name, lo_open, unit in _PARAM_RULES:
@@ -81,11 +92,13 @@ class ReplanParams:
             if _host_value(v):
                 floating_or_int(f"ReplanParams.{name}", v)
                 in_range(f"ReplanParams.{name}", v, 0.0, lo_open=lo_open, unit=unit)
-        if _host_value(self.jerk_jump):
-            floating_or_int("ReplanParams.jerk_jump", self.jerk_jump)
-            if not np.all(np.asarray(self.jerk_jump, float) >= 0):  # NaN fails too; inf = off
-                raise bad_value("ReplanParams.jerk_jump", self.jerk_jump,
-                                ">= 0 (factor on Table 2's jerk limits; inf = no bound)")
+        for name, what in (("jerk_jump", ">= 0 (factor on Table 2's jerk limits; inf = no bound)"),
+                           ("escape_tol", ">= 0 (m; inf = no check at the plan's start)")):
+            v = getattr(self, name)
+            if _host_value(v):
+                floating_or_int(f"ReplanParams.{name}", v)
+                if not np.all(np.asarray(v, float) >= 0):  # NaN fails too; inf = off
+                    raise bad_value(f"ReplanParams.{name}", v, what)
 
 
 #: (field, lower bound 0 open, unit) of :class:`ReplanParams`
