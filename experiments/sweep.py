@@ -111,7 +111,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap", "fallback_hysteresis",
             "fallback_velocity_decay", "hold_braking", "choice_weights",
             "kf_gate", "replan.margin", "replan.k_sigma",
-            "replan.limit_scale", "replan.self_margin", "replan.ssm_time")
+            "replan.limit_scale", "replan.self_margin", "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol")
 
 
 #: the settings of SETTABLE that are bools (``--set hold_braking=false``)

@@ -214,6 +214,8 @@ CASES += [
             "Config.choice_weights", "three finite numbers"),
     _in_tmp("cli/sweep-set-out-of-range", [*SWEEP, "--set", "replan.limit_scale=1.5"],
             "Config.replan.limit_scale", "<= 1.0"),
+    _in_tmp("cli/sweep-set-escape-tol-negative", [*SWEEP, "--set", "replan.escape_tol=-1"],
+            "ReplanParams.escape_tol", ">= 0"),
     _in_tmp("cli/sweep-bucket-without-compact", [*SWEEP, "--bucket", "2"], "--bucket", "compact only"),
     _in_tmp("cli/sweep-chunk-not-a-multiple-of-devices", [*SWEEP, "--chunk", "8", "--devices", "3"], "--chunk",
             "multiple of --devices"),
