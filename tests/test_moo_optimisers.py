@@ -83,8 +83,11 @@ def test_abc_are_traced_no_recompile_and_matter():
 
 def test_inertia_eq17_default_schedule():
     p = r2smmopso.Params()
-    w = [float(r2smmopso.inertia(p, t, 100)) for t in (0, 50, 100)]
-    np.testing.assert_allclose(w, [0.9, 0.4, 0.9], atol=1e-12)
+    w = [r2smmopso.inertia(p, t, 100) for t in (0, 50, 100)]
+    assert all(wi.dtype == jnp.float64 for wi in w)  # x64: the default float, not float32
+    np.testing.assert_allclose(np.asarray(w), [0.9, 0.4, 0.9], rtol=0, atol=1e-12)
+    w32 = r2smmopso.inertia(p, 50, 100, jnp.float32)
+    assert w32.dtype == jnp.float32 and abs(float(w32) - 0.4) < 1e-6
 
 
 def test_float32_run_keeps_dtype():

@@ -127,10 +127,12 @@ class Params:
             _common.check_range("r2smmopso.Params", name, getattr(self, name), lo=0, hi=1)
 
 
-def inertia(params: Params, iteration, num_iterations):
-    """Eq. (17): ``w(t) = a cos(pi c t / GEN) + b``."""
-    t = jnp.asarray(iteration) / jnp.maximum(jnp.asarray(num_iterations), 1)
-    return params.a * jnp.cos(jnp.pi * params.c * t) + params.b
+def inertia(params: Params, iteration, num_iterations, dtype=None):
+    """Eq. (17): ``w(t) = a cos(pi c t / GEN) + b``, a scalar of ``dtype`` (default: JAX's
+    default float, float64 under x64; ``step`` passes the swarm's dtype)."""
+    dtype = jnp.result_type(float) if dtype is None else dtype
+    t = jnp.asarray(iteration, dtype) / jnp.maximum(jnp.asarray(num_iterations, dtype), 1)
+    return (params.a * jnp.cos(jnp.pi * params.c * t) + params.b).astype(dtype)
 
 
 def r2_weight_vectors(params: Params, W):
@@ -178,7 +180,7 @@ def step(key, state: State, problem: Problem, params: Params):
     W = _common.weights_for(params.weights, problem, P, state.x.dtype)
     select = _selector(params, W, state.archive.valid.shape[0])
     spec = _mmopso_core.CoreSpec(
-        weights=W, inertia=inertia(params, state.iteration, state.num_iterations),
+        weights=W, inertia=inertia(params, state.iteration, state.num_iterations, state.x.dtype),
         c_low=params.c_low, c_high=params.c_high, p_pbest=params.p_pbest,
         pbi_theta=params.pbi_theta, eta_c=params.eta_c, p_c=params.p_c, eta_m=params.eta_m,
         p_m=params.p_m, mutation_rate=params.mutation_rate, mutation_form=params.mutation_form,

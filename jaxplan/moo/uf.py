@@ -2,7 +2,7 @@
 
 Pure JAX objective functions of one decision vector ``x (n,)`` (``n >= 3``; 30 in the protocol,
 ``n >= 5`` for the 3-objective UF8-UF10), and their true Pareto fronts for IGD/HV.
-Checked against ``pygmo.cec2009`` in ``tests/test_moo_uf.py``. Indices ``j`` below are the
+Checked against ``pygmo.cec2009`` in ``tests/test_moo_toolkit.py`` (and through the numpy port in ``tests/test_numpy_uf.py``). Indices ``j`` below are the
 report's 1-based ones; ``J1``/``J2`` are the odd/even ``j`` in ``2..n`` (2 objectives) and
 ``J1``/``J2``/``J3`` the ``j`` in ``3..n`` with ``j - 1``, ``j - 2``, ``j`` divisible by 3.
 """
