@@ -279,8 +279,10 @@ def _significance(stats: dict, algs: list[str]) -> tuple[list[str], dict]:
     """R2SMMOPSO against each other algorithm (rank-sum + Holm per function) and the Friedman ranks."""
     counted = _counted(stats, algs)
     out: dict = {"not_counted": [k for k in UFS if not counted[k]], "versus": {}}
+    n_runs = sorted({len(stats[a][k]["hv"]) for a in algs for k in UFS})
     lines = ["", "## Significance", "",
-             "R2SMMOPSO against each algorithm, per function: Wilcoxon rank-sum test of the 20 per-run HVs, "
+             "R2SMMOPSO against each algorithm, per function: Wilcoxon rank-sum test of the "
+             f"{'/'.join(str(n) for n in n_runs)} per-run HVs, "
              "Holm-corrected over the counted functions of the pair; + R2SMMOPSO larger, - smaller, = no "
              f"difference at Holm p < {_stats.ALPHA}; n/c: best mean HV below {_stats.LOW_HV} (not counted).", "",
              "| against | " + " | ".join(f"UF{k}" for k in UFS) + " | + / = / - |", "|---|" + "---|" * 11]
