@@ -103,19 +103,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim-rate", type=float, default=200.0, help="MuJoCo check rate (Hz)")
     p.add_argument("--float32", action="store_true", help="run the loop in float32 (default float64)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a loop setting (repeatable; numbers, hold_braking true/false, choice_weights S1,S2,S3): one of " + ", ".join(SETTABLE)
+                   help="a loop setting (repeatable; numbers, hold_braking true/false, choice_weights S1,S2,S3, evasion_steps 0,S1,...): one of " + ", ".join(SETTABLE)
                         + " (see jaxplan.realtime.Config; replan.* are planner.ReplanParams)")
 
 
 #: the numeric loop settings ``--set`` may change (the traced fields of realtime.Config)
 SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap", "fallback_hysteresis",
-            "fallback_velocity_decay", "hold_braking", "choice_weights",
+            "fallback_velocity_decay", "hold_braking", "choice_weights", "evasion_steps",
             "kf_gate", "replan.margin", "replan.k_sigma",
             "replan.limit_scale", "replan.self_margin", "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol")
 
 
 #: the settings of SETTABLE that are bools (``--set hold_braking=false``)
 _BOOLEAN = ("hold_braking",)
+
+#: the settings of SETTABLE that are comma-separated numbers, and what they must be
+_TUPLES = {"choice_weights": "three numbers S1,S2,S3",
+           "evasion_steps": "comma-separated rad steps starting with 0 (e.g. 0,0.1,0.2,0.35)"}
 
 
 def settings(args) -> dict[str, float | bool]:
@@ -130,11 +134,11 @@ def settings(args) -> dict[str, float | bool]:
                 raise ValueError(f"--set {name} must be true or false (or 1 / 0), got {value!r}")
             out[name] = value.lower() in ("true", "1")
             continue
-        if name == "choice_weights":
+        if name in _TUPLES:
             try:
                 out[name] = tuple(float(v) for v in value.split(","))
             except ValueError:
-                raise ValueError(f"--set choice_weights must be three numbers S1,S2,S3, got {value!r}") from None
+                raise ValueError(f"--set {name} must be {_TUPLES[name]}, got {value!r}") from None
             continue
         try:
             out[name] = float(value)
