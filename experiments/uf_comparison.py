@@ -2,8 +2,7 @@
 objective) on UF1-UF10: HV, IGD, wall time.
 
 Every algorithm gets the same evaluation budget per run (default 5,000, chosen for 2 heavily
-shared CPU cores), the same final-set size
-(50 particles / population, archive 50) and the same 20 seeds. Our four run as one jitted,
+shared CPU cores), the same final-set size (50 particles / population, archive 50) and the same 20 seeds. Our four run as one jitted,
 vmapped batch per objective count (functions x seeds; float32); pymoo's NSGA-II (pop 50, its
 default SBX eta 15 / p 0.9 and PM eta 20, duplicate elimination on) runs the 200 runs one after
 another on the host, twice: ``pymoo_nsga2`` with the same UF functions as its objective (jitted
@@ -279,10 +278,9 @@ def _significance(stats: dict, algs: list[str]) -> tuple[list[str], dict]:
     """R2SMMOPSO against each other algorithm (rank-sum + Holm per function) and the Friedman ranks."""
     counted = _counted(stats, algs)
     out: dict = {"not_counted": [k for k in UFS if not counted[k]], "versus": {}}
-    n_runs = sorted({len(stats[a][k]["hv"]) for a in algs for k in UFS})
+    n_runs = "/".join(str(n) for n in sorted({len(stats[a][k]["hv"]) for a in algs for k in UFS}))
     lines = ["", "## Significance", "",
-             "R2SMMOPSO against each algorithm, per function: Wilcoxon rank-sum test of the "
-             f"{'/'.join(str(n) for n in n_runs)} per-run HVs, "
+             f"R2SMMOPSO against each algorithm, per function: Wilcoxon rank-sum test of the {n_runs} per-run HVs, "
              "Holm-corrected over the counted functions of the pair; + R2SMMOPSO larger, - smaller, = no "
              f"difference at Holm p < {_stats.ALPHA}; n/c: best mean HV below {_stats.LOW_HV} (not counted).", "",
              "| against | " + " | ".join(f"UF{k}" for k in UFS) + " | + / = / - |", "|---|" + "---|" * 11]
