@@ -9,7 +9,10 @@ another on the host, twice: ``pymoo_nsga2`` with the same UF functions as its ob
 JAX in JAX's default float: float32 unless JAX_ENABLE_X64=1; checked against pygmo), handed to
 pymoo as float64 arrays, and ``pymoo_nsga2_numpy`` with a plain vectorised numpy port of them
 (``experiments/_numpy_uf.py``, float64, checked against pygmo): the peer as a user without JAX
-would run it. HV uses PlatEMO's normalisation (reference 1.1 x the true front's nadir), IGD is
+would run it. ``evox_nsga2`` (named with --algorithms; needs torch and evox, a GPU job:
+``experiments/gpu/run.sh evox``) is EvoX's NSGA-II on PyTorch with a torch port of UF
+(``experiments/_evox_uf.py``, ``experiments/_torch_uf.py``). The peers' runners and chunks are in
+``experiments/_uf_peers.py``. HV uses PlatEMO's normalisation (reference 1.1 x the true front's nadir), IGD is
 against 10,000 true-front points. Per-algorithm JSON under results/uf_comparison/ (pymoo's: one per
 UF function) is reused when it is intact and its config, seed and sources match (resume,
 ``experiments/_chunks.py``); beside each, ``*_archives.npz`` holds the runs' final archives
@@ -34,15 +37,15 @@ from pathlib import Path
 import numpy as np
 
 from experiments import _args, _chunks, _stats, uf_study
+from experiments._uf_peers import PEERS, archive_path, run_peer, runs_validator
 from experiments._log import log
 from jaxplan import moo
 
 OURS = tuple(moo.OPTIMIZERS)
-PYMOO = {"pymoo_nsga2": (uf_study.pymoo_nsga2_runs, uf_study.SOURCES),  # runner, its chunks' sources
-         "pymoo_nsga2_numpy": (uf_study.pymoo_nsga2_numpy_runs, uf_study.NUMPY_SOURCES)}
-ALGS = OURS + tuple(PYMOO)
-LABEL = {**moo.LABELS, "nsga2": f"{moo.LABELS['nsga2']} (ours)", "pymoo_nsga2": "NSGA-II (pymoo)",
-         "pymoo_nsga2_numpy": "NSGA-II (pymoo, numpy UF)"}
+PYMOO = ("pymoo_nsga2", "pymoo_nsga2_numpy")
+ALGS = OURS + tuple(PEERS)
+DEFAULT_ALGS = OURS + PYMOO  # evox_nsga2 needs torch and evox (a GPU job): named with --algorithms
+LABEL = {**moo.LABELS, "nsga2": f"{moo.LABELS['nsga2']} (ours)", **{a: p.label for a, p in PEERS.items()}}
 UFS = range(1, 11)
 
 
@@ -52,7 +55,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--evaluations", type=int, default=5_000, help="budget per run")
     parser.add_argument("--num-particles", type=int, default=50, help="swarm / population size")
     parser.add_argument("--archive-size", type=int, default=50)
-    parser.add_argument("--algorithms", nargs="+", default=list(ALGS), choices=ALGS)
+    parser.add_argument("--algorithms", nargs="+", default=list(DEFAULT_ALGS), choices=ALGS,
+                        help="default: ours and pymoo's; evox_nsga2 (EvoX on PyTorch) needs torch and evox")
     parser.add_argument("--report-only", action="store_true",
                         help="only rewrite the report from the stored runs (compute nothing)")
     parser.add_argument("--full", action="store_true",
@@ -75,7 +79,7 @@ def check_arguments(args) -> dict[str, int]:
         _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
     P, A = args.num_particles, args.archive_size
     iters = {a: uf_study.iterations(a, args.evaluations, P, A) for a in args.algorithms if a in OURS}
-    pymoo = [a for a in PYMOO if a in args.algorithms]
+    pymoo = [a for a in PEERS if a in args.algorithms]
     if pymoo and args.evaluations < 2 * P:
         raise ValueError(f"--evaluations must be an integer >= {2 * P} for {pymoo[0]} with --num-particles "
                          f"{P} (two populations), got {args.evaluations}")
@@ -83,41 +87,6 @@ def check_arguments(args) -> dict[str, int]:
     _args.out_dir("--out", Path(args.out) / "uf_comparison")
     _args.out_file("--out", Path(args.out) / "uf_comparison.md")
     return iters
-
-
-def _runs_validator(seeds: list[int], nested: bool):
-    """Structure check of a chunk: ``runs[k][metric]`` (``nested``) or ``chunk[metric]``: len(seeds) numbers."""
-
-    def numbers(v) -> bool:
-        return (isinstance(v, list) and len(v) == len(seeds)
-                and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v))
-
-    def validate(d: dict) -> str | None:
-        if not nested:  # pymoo's chunk of one UF function
-            bad = [m for m in ("hv", "igd", "evaluations") if not numbers(d.get(m))]
-            if bad:
-                return f"{bad} are not {len(seeds)} numbers"
-            return None if isinstance(d.get("run_s"), (int, float)) else "no run_s"
-        runs, timing = d.get("runs"), d.get("timing")
-        if not isinstance(runs, dict) or sorted(runs) != sorted(str(k) for k in UFS):
-            return "runs are not for UF1-UF10"
-        bad = [f"{k}/{m}" for k, r in runs.items() for m in ("hv", "igd", "evaluations")
-               if not (isinstance(r, dict) and numbers(r.get(m)))]
-        if bad:
-            return f"runs {bad[:3]} are not {len(seeds)} numbers"
-        if not isinstance(timing, dict) or not all(isinstance(t, dict) and {"compile_s", "run_s"} <= set(t)
-                                                   for t in timing.values()):
-            return "no timing per objective group"
-        return None
-
-    return validate
-
-
-def archive_path(chunk: Path) -> Path:
-    """The final archives beside a chunk ``X.json``: ``X_archives.npz`` (objectives, NaN-padded;
-    ours: ``uf<k>`` of shape (seeds, archive, m); pymoo's per-function chunks: ``F`` (seeds, n, m)),
-    written with the chunk, so that anyone can recompute the HV (``uf_study.platemo_hv``)."""
-    return chunk.with_name(chunk.stem + "_archives.npz")
 
 
 def _ours(alg: str, config: dict, seeds: list[int], path: Path, args, iters: int) -> dict:
@@ -138,38 +107,10 @@ def _ours(alg: str, config: dict, seeds: list[int], path: Path, args, iters: int
 
     done = _chunks.load_or_compute(path, {**config, "num_iterations": iters}, 0, compute,
                                    extra_packages=("moocore",), tag="uf-comparison",
-                                   validate=_runs_validator(seeds, nested=True), sources=uf_study.SOURCES)
+                                   validate=runs_validator(seeds, nested=True), sources=uf_study.SOURCES)
     t = done["timing"]
     log("uf-comparison", f"{alg} compile {sum(v['compile_s'] for v in t.values()):.0f}s "
         f"run {sum(v['run_s'] for v in t.values()):.0f}s")
-    return done
-
-
-def _pymoo(alg: str, config: dict, seeds: list[int], folder: Path, tag: str, args) -> dict:
-    """pymoo's NSGA-II (``alg`` in :data:`PYMOO`), one chunk per UF function; the assembled record is
-    written beside them."""
-    from jaxplan import provenance  # noqa: PLC0415
-
-    runner, sources = PYMOO[alg]
-    if alg == "pymoo_nsga2_numpy":  # float64 whatever JAX's default float
-        config = {**{k: v for k, v in config.items() if k != "dtype_pymoo_objective"}, "objective": "numpy float64"}
-
-    def compute(k: int) -> dict:
-        sets = []
-        hv, ig, ev, wall = runner(k, seeds, args.evaluations, args.num_particles, archives=sets)
-        provenance.write_npz(archive_path(folder / f"{alg}_{tag}" / f"uf{k}.json"), F=uf_study.pad_sets(sets))
-        log("uf-comparison", f"{alg} UF{k} {wall:.0f}s")
-        return {"hv": hv, "igd": ig, "evaluations": ev, "run_s": wall}
-
-    done = {"algorithm": alg, "runs": {}, "timing": {}}
-    for k in UFS:
-        r = _chunks.load_or_compute(folder / f"{alg}_{tag}" / f"uf{k}.json", {**config, "uf": k}, 0,
-                                    lambda: compute(k), extra_packages=("moocore", "pymoo"), tag="uf-comparison",
-                                    validate=_runs_validator(seeds, nested=False), sources=sources)
-        done["runs"][str(k)] = {m: r[m] for m in ("hv", "igd", "evaluations")}
-        done["timing"][str(k)] = {"run_s": r["run_s"]}
-    done["meta"] = provenance.metadata(config, seed=0, extra_packages=("moocore", "pymoo"))
-    provenance.write_json(folder / f"{alg}_{tag}.json", done)
     return done
 
 
@@ -192,7 +133,7 @@ def run(args) -> int:
         data, missing = _stored_all(args.algorithms, folder, tag)
     else:
         data = {alg: (_ours(alg, config, seeds, folder / f"{alg}_{tag}.json", args, iters[alg]) if alg in OURS
-                      else _pymoo(alg, config, seeds, folder, tag, args)) for alg in args.algorithms}
+                      else run_peer(alg, config, seeds, folder, tag, args.evaluations, P)) for alg in args.algorithms}
     _report(args, config, data, tag, missing)
     return 0
 
@@ -327,31 +268,34 @@ def _versus(worse: list, better: list, ref: str | None) -> list[str]:
     return lines
 
 
+def _device(alg: str, data: dict) -> str:
+    """Where ``alg``'s stored runs ran, from their provenance: the accelerator (ours, EvoX) or the CPU."""
+    meta = data[alg].get("provenance") or data[alg].get("meta") or {}
+    dev = meta.get("device") or {}
+    cpu = f"{dev.get('processor') or 'CPU'} ({dev.get('cpu_count', '?')} cores)"
+    return cpu if alg in PYMOO or dev.get("backend", "cpu") == "cpu" else str(dev.get("device_kind", "?"))
+
+
 def _wall_table(args, data: dict, stats: dict, algs: list[str]) -> list[str]:
-    lines = ["", "## Wall time (same run, same machine)", "",
-             f"| algorithm | compile s | run s ({10 * args.seeds} runs: 10 UF x {args.seeds} seeds) | evaluations | "
-             "evaluations/s |", "|---|---|---|---|---|"]
+    lines = ["", "## Wall time", "",
+             f"| algorithm | device | compile s | run s ({10 * args.seeds} runs: 10 UF x {args.seeds} seeds) | "
+             "evaluations | evaluations/s |", "|---|---|---|---|---|---|"]
     for a in algs:
         t = data[a]["timing"]
-        comp = sum(v["compile_s"] for v in t.values()) if a in OURS else 0.0
+        comp = sum(v.get("compile_s", 0.0) for v in t.values())
         run_s = sum(v["run_s"] for v in t.values())
         evals = int(sum(stats[a][k]["evaluations"].sum() for k in UFS))
-        lines.append(f"| {LABEL[a]} | {comp:.0f} | {run_s:.0f} | {evals:,} | {evals / run_s:,.0f} |")
-    return lines + ["", "Timings from a shared 2-core CPU machine with other jobs running: indicative only; "
-                    "`experiments/bench_moo.py` measures the UF1 ratio in one run.", ""]
+        lines.append(f"| {LABEL[a]} | {_device(a, data)} | {comp:.0f} | {run_s:.0f} | {evals:,} | {evals / run_s:,.0f} |")
+    return lines + ["", "Each algorithm on the device its provenance names (compile: JAX's, or EvoX's first "
+                    "vmapped step); runs on different devices are not a speed comparison: "
+                    "`jaxplan bench-moo` and `jaxplan bench-uf` measure ratios in one run.", ""]
 
 
 def _objectives(config: dict, data: dict, algs: list[str]) -> str:
-    """One sentence per pymoo column in ``algs``: what its objective is."""
+    """One sentence per peer column in ``algs``: what its objective is."""
     dtype = (data.get("pymoo_nsga2", {}).get("meta", {}).get("config", {}).get("dtype_pymoo_objective")
              or config["dtype_pymoo_objective"])
-    said = {"pymoo_nsga2": f"{LABEL['pymoo_nsga2']}: its objective is our jitted JAX UF functions in {dtype} "
-                           "(`jax.jit(jax.vmap(uf(k).fn))`), called once per generation and handed to pymoo as "
-                           "float64. ",
-            "pymoo_nsga2_numpy": f"{LABEL['pymoo_nsga2_numpy']}: its objective is a plain vectorised numpy port of "
-                                 "UF1-UF10 in float64 (`experiments/_numpy_uf.py`, checked against pygmo), called "
-                                 "once per generation: no JAX in its loop. "}
-    return "".join(said[a] for a in PYMOO if a in algs)
+    return "".join(f"{LABEL[a]}: " + PEERS[a].objective.format(dtype=dtype) + " " for a in PEERS if a in algs)
 
 
 def _report(args, config, data, tag, missing=()) -> None:

@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "uf-comparison": "experiments.uf_comparison",
     "readings": "experiments.readings",
     "bench-moo": "experiments.bench_moo",
+    "bench-uf": "experiments.bench_uf",
     "prediction": "experiments.prediction",
     "bench-prediction": "experiments.bench_prediction",
     "bench-realtime": "experiments.bench_realtime",
