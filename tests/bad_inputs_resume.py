@@ -1,5 +1,5 @@
 """Catalogue cases, area ``resume``: chunks on disk that must not be trusted, result files' mode, and
-the options of the UF studies (abc-study, uf-comparison, bench-moo), rejected before any work.
+the options of the UF studies (abc-study, uf-comparison, bench-moo, bench-uf), rejected before any work.
 
 A chunk that does not parse, has the wrong structure, a stale checksum, or another config, seed or
 source digest is named in the log, moved into ``rejected/`` beside it and recomputed
@@ -269,4 +269,11 @@ CASES = [
     _before_work("resume/bench-moo-budget-too-small", ["bench-moo", *_TINY, "--evaluations", "7"], "--evaluations",
                  out="moo.json"),
     cli_rejects("resume/bench-moo-out-is-a-folder", ["bench-moo", *_TINY, "--out", "/tmp"], "--out", "folder"),
+    _before_work("resume/bench-uf-negative-pymoo-runs", ["bench-uf", *_TINY, "--pymoo-runs", "-1"], "--pymoo-runs",
+                 out="uf.json"),
+    _before_work("resume/bench-uf-function-11", ["bench-uf", *_TINY, "--functions", "1", "11"], "--functions",
+                 out="uf.json"),
+    _before_work("resume/bench-uf-budget-too-small", ["bench-uf", *_TINY, "--evaluations", "7"], "--evaluations",
+                 out="uf.json"),
+    cli_rejects("resume/bench-uf-out-is-a-folder", ["bench-uf", *_TINY, "--out", "/tmp"], "--out", "folder"),
 ]

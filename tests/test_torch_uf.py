@@ -82,3 +82,14 @@ def test_bad_input():
         tuf.evaluate(8, torch.zeros((2, 4)))
     with pytest.raises(ValueError, match="X must be"):
         tuf.evaluate(1, torch.zeros(30))
+
+
+def test_evox_runner_rejects_bad_input():
+    pytest.importorskip("torch")
+    pytest.importorskip("evox")
+    from experiments import _evox_uf
+
+    with pytest.raises(ValueError, match="mode must be one of"):
+        _evox_uf.evox_nsga2_runs(1, [0], 400, 20, mode="parallel")
+    with pytest.raises(ValueError, match="evaluations must be >= 40"):
+        _evox_uf.evox_nsga2_runs(1, [0], 39, 20)
