@@ -2,8 +2,10 @@
 
 Ours: one jitted call vmapped over the seeds (compile timed apart, then the best of --repeats
 runs). pymoo: the same number of NSGA-II runs one after another, same budget and population,
-objective = the same UF1 (jitted JAX in JAX's default float: float32 unless --float64). Prints and writes results/bench/moo.json with
-wall times, evaluations/s and the ratio pymoo time / our time, all from this one run. Timings on
+objective = the same UF1 (jitted JAX in JAX's default float: float32 unless --float64), then
+again with a plain numpy UF1 (``experiments/_numpy_uf.py``, float64: the fair peer, no JAX call per
+generation). Prints and writes results/bench/moo.json with wall times, evaluations/s and the
+ratios pymoo time / our time against both, all from this one run. Timings on
 a shared machine are inflated; regenerate on a quiet one.
 """
 
@@ -95,21 +97,24 @@ def run(args) -> int:
         out["ours"][name] = {"compile_s": compile_s, "run_s": best, "evaluations": evals,
                              "evaluations_per_s": evals / best, "num_iterations": iters,
                              "hv_mean": float(np.mean(hv))}
-    hv, _, ev, wall = pymoo_nsga2_runs(1, range(args.seeds), args.evaluations, P)
-    out["pymoo_nsga2"] = {"run_s": wall, "evaluations": int(sum(ev)),
-                          "evaluations_per_s": sum(ev) / wall, "hv_mean": float(np.mean(hv))}
+    for key, runner in (("pymoo_nsga2", pymoo_nsga2_runs), ("pymoo_nsga2_numpy", uf_study.pymoo_nsga2_numpy_runs)):
+        hv, _, ev, wall = runner(1, range(args.seeds), args.evaluations, P)
+        out[key] = {"run_s": wall, "evaluations": int(sum(ev)), "evaluations_per_s": sum(ev) / wall,
+                    "hv_mean": float(np.mean(hv))}
     for name, r in out["ours"].items():
-        r["speedup_vs_pymoo"] = wall / r["run_s"]
+        r["speedup_vs_pymoo"] = out["pymoo_nsga2"]["run_s"] / r["run_s"]
+        r["speedup_vs_pymoo_numpy"] = out["pymoo_nsga2_numpy"]["run_s"] / r["run_s"]
     out["meta"] = provenance.metadata(out["config"], seed=0, extra_packages=("pymoo", "moocore"))
     provenance.write_json(args.out, out)
     print(f"UF1, {args.seeds} seeds, {args.evaluations} evaluations each ({np.dtype(dt).name}):")
     for name, r in out["ours"].items():
         print(f"  {name:10s} compile {r['compile_s']:6.1f} s  run {r['run_s']:7.2f} s  "
               f"{r['evaluations_per_s']:10,.0f} evals/s  HV {r['hv_mean']:.4f}  "
-              f"pymoo time / ours = {r['speedup_vs_pymoo']:.1f}")
-    p = out["pymoo_nsga2"]
-    print(f"  pymoo NSGA-II               run {p['run_s']:7.2f} s  {p['evaluations_per_s']:10,.0f} "
-          f"evals/s  HV {p['hv_mean']:.4f}")
+              f"pymoo time / ours = {r['speedup_vs_pymoo']:.1f} (JAX UF), {r['speedup_vs_pymoo_numpy']:.1f} (numpy UF)")
+    for key, what in (("pymoo_nsga2", "JAX UF "), ("pymoo_nsga2_numpy", "numpy UF")):
+        p = out[key]
+        print(f"  pymoo NSGA-II, {what}    run {p['run_s']:7.2f} s  {p['evaluations_per_s']:10,.0f} "
+              f"evals/s  HV {p['hv_mean']:.4f}")
     return 0
 
 
