@@ -11,7 +11,8 @@ polynomial-mutation search on the archive). The paper's changes:
   ``w`` is used by every particle (MMOPSO draws ``w ~ U(0.1, 0.5)`` per particle instead).
 * **Archive selection by R2 contribution** instead of crowding distance
   (:func:`jaxplan.moo.pareto_archive.update_r2`).
-* **Gaussian mutation, eq. (18)**: the paper gives the formula but not when it fires.
+* **Gaussian mutation, eq. (18)**: the paper says it is used "to initialize the particles" while
+  writing eq. (18) with each iteration's pbest and gbest; both readings are options (below).
 
 Choices the paper leaves open (each is a param):
 
