@@ -110,3 +110,9 @@ def out_file(option: str, path) -> Path:
     if p.exists() and not os.access(p, os.W_OK):
         raise _bad(option, str(path), "a writable file")
     return p
+
+
+def report_path(out, stem: str, full: bool):
+    """The Markdown report of a UF study: ``out/<stem>.md``, or ``out/<stem>_full.md`` for a
+    ``--full`` (CEC 2009 budget) run, so that the two budgets' reports sit side by side."""
+    return Path(out) / f"{stem}{'_full' if full else ''}.md"

@@ -88,7 +88,7 @@ def check_arguments(args) -> tuple[int, list[int]]:
             raise ValueError(f"{option} must be finite numbers, got {values!r}")
     _args.out_dir("--out", args.out)
     _args.out_dir("--out", Path(args.out) / "abc_study")
-    _args.out_file("--out", Path(args.out) / "abc_study.md")
+    _args.out_file("--out", _args.report_path(args.out, "abc_study", args.full))
     iters = uf_study.iterations("r2smmopso", args.evaluations, args.num_particles, args.archive_size)
     return iters, sorted(funcs)
 
@@ -376,7 +376,7 @@ def _report(args, config, results, folder, tag, timing, grid) -> None:
               "", f"Total run time {wall:.0f} s plus compile {comp:.0f} s for {evals:,} evaluations "
               f"({evals / max(wall, 1e-9):,.0f} evaluations/s) on a shared 2-core CPU machine with other jobs "
               "running (not a benchmark; see `experiments/bench_moo.py`).", ""]
-    provenance.write_text(args.out / "abc_study.md", "\n".join(lines))
+    provenance.write_text(_args.report_path(args.out, "abc_study", args.full), "\n".join(lines))
     print("\n".join(lines))
 
 

@@ -16,7 +16,7 @@ n = 30, PlatEMO HV normalisation, moocore). Per reading one chunk
 ``--out/readings/<reading>_<tag>.json`` (reused when config and sources match: resumable).
 Significance (``experiments/_stats.py``): each reading against the default per function,
 Wilcoxon rank-sum with Holm over the functions, best mean HV < 0.01 not counted, and a Friedman
-test over the readings. Writes ``--out/readings.md`` and ``--out/readings/summary_<tag>.json``.
+test over the readings. Writes ``--out/readings.md`` (``readings_full.md`` with --full) and ``--out/readings/summary_<tag>.json``.
 --full runs the CEC 2009 budget (300,000 evaluations, 100 / 100): a GPU job.
 """
 
@@ -154,7 +154,7 @@ def _report(args, config, data, names, tag, folder) -> None:
               f"{sum(t['compile_s'] for t in data[n]['timing'].values()):.0f} s)" for n in names)
           + ", on a 2-core CPU (indicative only).", ""]
     provenance.write_json(folder / f"summary_{tag}.json", {"summary": s, "meta": provenance.metadata(config, seed=0)})
-    provenance.write_text(Path(args.out) / "readings.md", "\n".join(L))
+    provenance.write_text(_args.report_path(args.out, "readings", args.full), "\n".join(L))
     print("\n".join(L))
 
 

@@ -85,7 +85,7 @@ def check_arguments(args) -> dict[str, int]:
                          f"{P} (two populations), got {args.evaluations}")
     _args.out_dir("--out", args.out)
     _args.out_dir("--out", Path(args.out) / "uf_comparison")
-    _args.out_file("--out", Path(args.out) / "uf_comparison.md")
+    _args.out_file("--out", _args.report_path(args.out, "uf_comparison", args.full))
     return iters
 
 
@@ -329,7 +329,7 @@ def _report(args, config, data, tag, missing=()) -> None:
     lines += sig_lines + _igd_table(stats, algs) + _versus(worse, better, _pymoo_ref(algs))
     lines += _wall_table(args, data, stats, algs)
     lines += _made_by(data)
-    provenance.write_text(args.out / "uf_comparison.md", "\n".join(lines))
+    provenance.write_text(_args.report_path(args.out, "uf_comparison", args.full), "\n".join(lines))
     provenance.write_json(args.out / "uf_comparison" / f"summary_{tag}.json", {
         "hv_mean": {a: {k: float(stats[a][k]["hv"].mean()) for k in UFS} for a in algs},
         "igd_mean": {a: {k: float(stats[a][k]["igd"].mean()) for k in UFS} for a in algs},
