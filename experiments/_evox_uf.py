@@ -63,7 +63,8 @@ def _run_loop(k, seeds, generations, pop, n, device, dtype):
         wf.init_step()
         for _ in range(generations):
             wf.step()
-        torch.cuda.synchronize() if torch.cuda.is_available() else None
+        if torch.cuda.is_available():
+            torch.cuda.synchronize()
         wall += time.perf_counter() - t0
         a = wf.algorithm
         sets.append(_first_front(a.fit.detach().cpu().double().numpy(), a.rank.detach().cpu().numpy()))
