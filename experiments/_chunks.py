@@ -173,3 +173,13 @@ def load_or_compute(path: str | os.PathLike, config: dict, seed: int | None, com
                                            sources=tuple(sources))
     provenance.write_json(path, chunk)
     return chunk
+
+
+def device_text(chunk: dict, cpu: bool = False) -> str:
+    """Where a stored chunk ran, from its provenance: the accelerator's kind, or the CPU's name and
+    core count (also when ``cpu``: for host-only work such as pymoo's runs)."""
+    meta = chunk.get("provenance") or chunk.get("meta") or {}
+    dev = meta.get("device") or {}
+    if cpu or dev.get("backend", "cpu") == "cpu":
+        return f"{dev.get('processor') or 'a CPU'} ({dev.get('cpu_count', '?')} cores)"
+    return str(dev.get("device_kind", "an unnamed device"))

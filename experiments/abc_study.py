@@ -188,7 +188,8 @@ def run(args) -> int:
         for j, cfg in enumerate(chunk):
             results[tuple(cfg)] = {int(k): {key: np.asarray(v[j]) for key, v in d.items()}
                                    for k, d in done["runs"].items()}
-    _report(args, config, results, folder, tag, _timing(dones), grid)
+    _report(args, config, results, folder, tag, _timing(dones), grid,
+            ", ".join(sorted({_chunks.device_text(d) for d in dones})))
     return 0
 
 
@@ -283,7 +284,7 @@ def _markdown_groups(args, config: dict, summary: dict, top: np.ndarray, tag: st
            f" --evaluations {args.evaluations} --num-particles {args.num_particles} "
            f"--archive-size {args.archive_size}") + f" --seeds {args.seeds}"
            + ("" if config["functions"] == list(UFS) else " --functions " + " ".join(map(str, config["functions"])))
-           + ("" if args.no_grid else " --grid-a " + " ".join(f"{a:g}" for a in ga)
+           + (" --no-grid" if args.no_grid else " --grid-a " + " ".join(f"{a:g}" for a in ga)
               + " --grid-b " + " ".join(f"{b:g}" for b in gb)
               + " --grid-c " + " ".join(f"{c:g}" for c in gc)))
     lines = [
@@ -295,8 +296,9 @@ def _markdown_groups(args, config: dict, summary: dict, top: np.ndarray, tag: st
         f"**Budget used**: {config['evaluations']:,} evaluations per run "
         f"({config['num_particles']} particles, archive {config['archive_size']}, "
         f"{config['num_iterations']} iterations), {config['seeds']} seeds, float32, n = 30 variables. "
-        "This is NOT the CEC 2009 protocol's 300,000 evaluations (run with `--full` for that); "
-        "HV values are therefore lower than the paper's and the ranking may differ at the full budget.",
+        + ("The CEC 2009 protocol's budget." if config["evaluations"] >= 300_000 else
+           "This is NOT the CEC 2009 protocol's 300,000 evaluations (run with `--full` for that); "
+           "HV values are therefore lower than the paper's and the ranking may differ at the full budget."),
         "",
         "HV: PlatEMO normalisation (objectives divided by 1.1 x (true front nadir - min(0, ideal)), "
         "reference point 1), exact via `moocore.hypervolume`; mean +- std over seeds, higher is better. "
@@ -360,7 +362,7 @@ def _markdown_grid(summary: dict, rel: dict, tag: str, grid: tuple) -> list[str]
     return lines
 
 
-def _report(args, config, results, folder, tag, timing, grid) -> None:
+def _report(args, config, results, folder, tag, timing, grid, device: str) -> None:
     from jaxplan import provenance  # noqa: PLC0415
 
     wall, comp, evals = timing
@@ -374,8 +376,8 @@ def _report(args, config, results, folder, tag, timing, grid) -> None:
         lines += _markdown_grid(summary, rel, tag, grid)
     lines += ["", "## Time",
               "", f"Total run time {wall:.0f} s plus compile {comp:.0f} s for {evals:,} evaluations "
-              f"({evals / max(wall, 1e-9):,.0f} evaluations/s) on a shared 2-core CPU machine with other jobs "
-              "running (not a benchmark; see `experiments/bench_moo.py`).", ""]
+              f"({evals / max(wall, 1e-9):,.0f} evaluations/s) on {device}, shared with other jobs "
+              "(not a benchmark; see `jaxplan bench-moo`, `jaxplan bench-uf`).", ""]
     provenance.write_text(_args.report_path(args.out, "abc_study", args.full), "\n".join(lines))
     print("\n".join(lines))
 

@@ -270,10 +270,7 @@ def _versus(worse: list, better: list, ref: str | None) -> list[str]:
 
 def _device(alg: str, data: dict) -> str:
     """Where ``alg``'s stored runs ran, from their provenance: the accelerator (ours, EvoX) or the CPU."""
-    meta = data[alg].get("provenance") or data[alg].get("meta") or {}
-    dev = meta.get("device") or {}
-    cpu = f"{dev.get('processor') or 'CPU'} ({dev.get('cpu_count', '?')} cores)"
-    return cpu if alg in PYMOO or dev.get("backend", "cpu") == "cpu" else str(dev.get("device_kind", "?"))
+    return _chunks.device_text(data[alg], cpu=alg in PYMOO)
 
 
 def _wall_table(args, data: dict, stats: dict, algs: list[str]) -> list[str]:
@@ -305,7 +302,8 @@ def _report(args, config, data, tag, missing=()) -> None:
     stats = _per_run(data, algs)
     cmd = "jaxplan uf-comparison" + (" --full" if args.full else
                                      f" --evaluations {args.evaluations} --num-particles "
-                                     f"{args.num_particles} --archive-size {args.archive_size}") + f" --seeds {args.seeds}"
+                                     f"{args.num_particles} --archive-size {args.archive_size}") + f" --seeds {args.seeds}" + (
+        "" if list(args.algorithms) == list(DEFAULT_ALGS) else " --algorithms " + " ".join(args.algorithms))
     hv_lines, worse, better = _hv_table(stats, algs)
     lines = [
         "# UF1-UF10: R2SMMOPSO versus MMOPSO, MOPSO, NSGA-II (ours) and NSGA-II (pymoo)", "",
@@ -315,7 +313,10 @@ def _report(args, config, data, tag, missing=()) -> None:
             + ", ".join(LABEL[a] for a in missing) + ".", ""] if missing else []) + [
         f"**Budget used**: at most {config['evaluations']:,} evaluations per run, "
         f"{config['num_particles']} particles / population, archive {config['archive_size']}, "
-        f"{config['seeds']} seeds, n = 30. Not the CEC 2009 protocol's 300,000 (use `--full`). "
+        f"{config['seeds']} seeds, n = 30. "
+        + ("The CEC 2009 protocol's budget. " if config["evaluations"] >= 300_000
+           else "Not the CEC 2009 protocol's 300,000 (use `--full`). ")
+        + 
         "Our algorithms run in float32 as one vmapped batch; pymoo one run after another. "
         + _objectives(config, data, algs)
         + "Evaluations actually used (total over all runs) are in the wall-time table below.", "",
