@@ -4,7 +4,8 @@
 # the machine's own jax on the path. Writes into $OUT. Usage: experiments/gpu/run.sh PART...
 # PART: replan (bench-replan), realtime (bench-realtime: vmap vs compact at large batches; realtime512 and
 # realtime4096 the same split into calls that each write their JSON),
-# sweep (a 1,024-scenario compact sweep, float32), readings (readings --full, two readings);
+# sweep (a compact sweep of seed 5000, float32: $SWEEP_N scenarios, default 1,024, in chunks of
+# $SWEEP_CHUNK, default 1,024, under $RES so that a later call resumes it), readings (readings --full, two readings);
 # the UF studies at the CEC 2009 budget (issue #14): uftest (the torch UF port against pygmo's
 # stored values), bench-uf (the four groups as one batch; bench-uf-pymoo the same with two pymoo runs
 # on the GPU host's CPU in the same process, for the ratio), abc (abc-study --full --no-grid),
@@ -27,12 +28,12 @@ for part in "$@"; do
               --problems 1,1024,16384 --runs 20 --out "$OUT/replan_gpu.json" ;;
     realtime512) for mode in vmap compact; do timeout $(t 280) python3 -m jaxplan.cli bench-realtime --float32 \
               --scenarios random --batches 512 --modes $mode --frames 90 --repeats 1 --out "$OUT/realtime_gpu_b512_$mode.json"; done ;;
-    realtime4096) timeout $(t 400) python3 -m jaxplan.cli bench-realtime --float32 --scenarios random --batches 4096 \
+    realtime4096) timeout $(t 540) python3 -m jaxplan.cli bench-realtime --float32 --scenarios random --batches 4096 \
               --modes compact --frames 90 --repeats 1 --out "$OUT/realtime_gpu_b4096_compact.json" ;;
     realtime) timeout $(t 300) python3 -m jaxplan.cli bench-realtime --float32 --scenarios random --batches 512,4096 \
               --modes vmap,compact --frames 90 --repeats 1 --out "$OUT/realtime_gpu.json" ;;
-    sweep) timeout $(t 550) python3 -m jaxplan.cli sweep --float32 --scenarios 1024 --seed 5000 --chunk 1024 \
-              --batch-mode compact --workers 16 --sim-rate 200 --out "$OUT/sweep_gpu" ;;
+    sweep) timeout $(t 560) python3 -m jaxplan.cli sweep --float32 --scenarios ${SWEEP_N:-1024} --seed 5000 \
+              --chunk ${SWEEP_CHUNK:-1024} --batch-mode compact --workers 16 --sim-rate 200 --out "$RES/sweep_gpu" ;;
     readings) timeout $(t 330) python3 -m jaxplan.cli readings --full --readings default,inverse_w --out "$OUT/readings" ;;
     uftest) python3 -m pytest -q -p no:cacheprovider tests/test_torch_uf.py ;;
     bench-uf) timeout $(t 420) python3 -m jaxplan.cli bench-uf --pymoo-runs 0 --out "$RES/bench_uf_gpu.json" ;;
