@@ -196,9 +196,7 @@ def loop_keys(seed: int, indices) -> jax.Array:
 
 
 def _worker_init() -> None:
-    # the MuJoCo check needs no accelerator: a worker that opened the GPU would find its memory
-    # taken by the loop's process (CUDA_ERROR_OUT_OF_MEMORY at the first jnp array)
-    jax.config.update("jax_platforms", "cpu")
+    jax.config.update("jax_platforms", "cpu")  # a worker opening the GPU finds its memory taken by the loop
     jax.config.update("jax_enable_x64", True)
 
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from jaxplan import _env
 from jaxplan._checks import as_float, check_last
+from jaxplan._precision import highest
 from jaxplan.robot import NUM_JOINTS, Robot, dh_frames_numpy
 
 Array = jax.Array
@@ -266,11 +267,12 @@ def _smooth_inverse(m, d0, qi, qdi, qddi):
     program, which is much cheaper than tracing MJX under ``vmap`` again.
     """
     mjx = _env.import_mjx()
-    d = d0.replace(qpos=qi, qvel=qdi, qacc=qddi)
-    d = mjx.kinematics(m, d)
-    d = mjx.com_pos(m, d)
-    d = mjx.com_vel(m, d)
-    return mjx.rne(m, d, flg_acc=True).qfrc_bias
+    with highest():  # MJX's rotations at true float32 on a GPU (jaxplan/_precision.py)
+        d = d0.replace(qpos=qi, qvel=qdi, qacc=qddi)
+        d = mjx.kinematics(m, d)
+        d = mjx.com_pos(m, d)
+        d = mjx.com_vel(m, d)
+        return mjx.rne(m, d, flg_acc=True).qfrc_bias
 
 
 def inverse_dynamics(robot: Robot, q, qd, qdd) -> Array:

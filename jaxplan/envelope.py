@@ -24,6 +24,7 @@ import numpy as np
 
 from jaxplan import geometry
 from jaxplan._checks import as_float, check_last
+from jaxplan._precision import einsum
 from jaxplan.kinematics import fk
 from jaxplan.robot import NUM_JOINTS, Robot
 
@@ -104,8 +105,8 @@ def capsules_world(robot: Robot, q) -> tuple[Array, Array, Array]:
     frames = jnp.asarray(robot.capsule_frame, jnp.int32)
     Tc = jnp.take(T, frames, axis=-3)  # (..., C, 4, 4)
     R, p = Tc[..., :3, :3], Tc[..., :3, 3]
-    a = jnp.einsum("...ij,...j->...i", R, robot.capsule_a.astype(R.dtype)) + p
-    b = jnp.einsum("...ij,...j->...i", R, robot.capsule_b.astype(R.dtype)) + p
+    a = einsum("...ij,...j->...i", R, robot.capsule_a.astype(R.dtype)) + p
+    b = einsum("...ij,...j->...i", R, robot.capsule_b.astype(R.dtype)) + p
     return a, b, robot.capsule_radius
 
 

@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxplan._checks import as_float, check_last
+from jaxplan._precision import einsum
 from jaxplan.robot import NUM_FRAMES, NUM_JOINTS, Robot
 
 Array = jax.Array
@@ -138,7 +139,7 @@ def _ik_wrist(robot: Robot, R03: Array, R: Array) -> tuple[Array, Array, Array]:
     ``(2, 2, 3, 3)`` and the flange rotation ``R (3, 3)``."""
     dtype = R.dtype
     zeros = jnp.zeros((2, 2), dtype)
-    R36 = jnp.einsum("...ji,jk->...ik", R03, R)
+    R36 = einsum("...ji,jk->...ik", R03, R)
     # R36 = Rz(t4) Ry(-t5) Rz(t6) for the IRB 120's alphas (90, -90, 0).
     c5 = jnp.clip(R36[..., 2, 2], -1, 1)
     s5_abs = jnp.sqrt(jnp.maximum(R36[..., 0, 2] ** 2 + R36[..., 1, 2] ** 2, 0))

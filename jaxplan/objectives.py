@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplan import dynamics
+from jaxplan._precision import einsum, mm
 from jaxplan.robot import Robot
 from jaxplan.trajectory import Plan, sample_normalised
 
@@ -134,7 +135,7 @@ def energy(robot: Robot, plan: Plan, num_nodes: int = DEFAULT_ENERGY_NODES, *,
     s, w = gauss_legendre(num_nodes)
     if method == "gauss":
         _, P = power_at(robot, plan, s, per_joint=per_joint)
-        return jnp.sum(plan.durations * (P @ jnp.asarray(w, dtype=P.dtype)))
+        return jnp.sum(plan.durations * mm(P, jnp.asarray(w, dtype=P.dtype)))
     if method != "interp":
         raise ValueError(f"energy method must be 'interp' or 'gauss', got {method!r}")
     if num_fine < 2 or num_fine % 2:
@@ -142,7 +143,7 @@ def energy(robot: Robot, plan: Plan, num_nodes: int = DEFAULT_ENERGY_NODES, *,
     _, (q, qd, qdd, _) = sample_normalised(plan, s)
     tau = dynamics.inverse_dynamics(robot, q, qd, qdd)  # (K, n, J)
     L = jnp.asarray(_lagrange_matrix(num_nodes, num_fine), dtype=tau.dtype)
-    tau_fine = jnp.einsum("mn,knj->kmj", L, tau)
+    tau_fine = einsum("mn,knj->kmj", L, tau)
     _, (_, qd_fine, _, _) = sample_normalised(plan, jnp.linspace(0.0, 1.0, num_fine + 1))
     p = tau_fine * qd_fine  # (K, m+1, J)
     if per_joint:

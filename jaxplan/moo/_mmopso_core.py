@@ -28,6 +28,7 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 
+from jaxplan._precision import mm
 from jaxplan._pytree import static_field
 from jaxplan.moo import _common
 from jaxplan.moo.pareto_archive import Archive, concat
@@ -137,7 +138,7 @@ def pbi_pbest(archive: Archive, W, z, theta):
     """
     Wn = W / jnp.linalg.norm(W, axis=1, keepdims=True)
     Fz = archive.f - z[None, :]
-    d1 = Fz @ Wn.T
+    d1 = mm(Fz, Wn.T)
     d2 = jnp.sqrt(jnp.maximum(jnp.sum(Fz ** 2, axis=1, keepdims=True) - d1 ** 2, 0))
     pbi = d1 + theta * d2
     pbi = jnp.where(archive.valid[:, None] & ~jnp.isnan(pbi), pbi, jnp.inf)

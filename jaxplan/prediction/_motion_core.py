@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from jaxplan._precision import mm
 from jaxplan.prediction.forecasting import process_noise, transition
 
 CENTRE = (0.4, 0.0, 0.4)  # default workspace centre (m), in front of the robot
@@ -152,7 +153,7 @@ def white_jerk(key: jax.Array, ts: jax.Array, params: WhiteJerkParams = WhiteJer
         h, n = inp
         Q = process_noise(h, params.jerk_std)
         L = jnp.linalg.cholesky(Q + jnp.eye(9, dtype=dt) * (1e-30 + 1e-12 * jnp.trace(Q)))
-        x = transition(h) @ x + jnp.where(h > 0, L @ n, 0.0)
+        x = mm(transition(h), x) + jnp.where(h > 0, mm(L, n), 0.0)
         return x, x
 
     _, xs = lax.scan(step, x0, (steps, noise))

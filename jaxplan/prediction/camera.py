@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplan._checks import bad_value, finite, floating_or_int, in_range, shape_is
+from jaxplan._precision import mm
 
 __all__ = ["Camera", "kinect", "frame_times", "noise_std", "measurement_cov",
            "measurement_covs", "measure"]
@@ -167,7 +168,7 @@ def noise_std(camera: Camera, p: jax.Array) -> tuple[jax.Array, jax.Array]:
     Returns:
         ``stds`` (3,) = (lateral, lateral, axial) in m, and the ``depth`` (m) of ``p``.
     """
-    depth = (p - camera.position) @ camera.R_world_cam[:, 2]
+    depth = mm(p - camera.position, camera.R_world_cam[:, 2])
     axial = camera.axial_c0 + camera.axial_c1 * (depth - camera.axial_z0) ** 2
     lateral = camera.lateral_px * jnp.abs(depth) / camera.focal_px
     stds = jnp.stack([lateral, lateral, axial])
@@ -178,7 +179,7 @@ def measurement_cov(camera: Camera, p: jax.Array) -> jax.Array:
     """World-frame measurement covariance (3, 3) (m^2) at position ``p`` (3,)."""
     stds, _ = noise_std(camera, p)
     Rc = camera.R_world_cam
-    return (Rc * stds**2) @ Rc.T
+    return mm(Rc * stds**2, Rc.T)
 
 
 def measurement_covs(camera: Camera, zs: jax.Array, fallback_depth=1.3) -> jax.Array:
@@ -210,7 +211,7 @@ def measure(key: jax.Array, camera: Camera, p_true: jax.Array) -> jax.Array:
     seen = p_true[jnp.clip(src, 0, n - 1)]
     stds, depth = jax.vmap(lambda p: noise_std(camera, p))(seen)
     noise_cam = stds * jax.random.normal(k_noise, (n, 3), p_true.dtype)
-    zs = seen + noise_cam @ camera.R_world_cam.T
+    zs = seen + mm(noise_cam, camera.R_world_cam.T)
     keep = ((src >= 0) & (depth >= camera.min_depth) & (depth <= camera.max_depth)
             & ~jax.random.bernoulli(k_drop, camera.dropout_prob, (n,)))
     return jnp.where(keep[:, None], zs, jnp.nan)

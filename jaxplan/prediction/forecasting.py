@@ -30,6 +30,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxplan._precision import mm
+
 __all__ = [
     "transition",
     "process_noise",
@@ -106,7 +108,7 @@ def forecast_state(model_or_params, x: jax.Array, P: jax.Array,
 
     def one(t):
         Ft = transition(t).astype(x.dtype)
-        return Ft @ x, _sym(Ft @ P @ Ft.T + process_noise(t, jerk_std).astype(P.dtype))
+        return mm(Ft, x), _sym(mm(mm(Ft, P), Ft.T) + process_noise(t, jerk_std).astype(P.dtype))
 
     means, covs = jax.vmap(one)(jnp.asarray(times, dtype=x.dtype))
     bad = (jnp.asarray(times) < 0)
@@ -184,11 +186,11 @@ def damped_forecast(jerk_std, x: jax.Array, P: jax.Array, times: jax.Array, *,
 
     def one(t):
         Ft = damped_transition(t, velocity_decay, accel_decay).astype(x.dtype)
-        return Ft @ x, _sym(Ft @ P @ Ft.T + process_noise(t, jerk_std).astype(P.dtype))
+        return mm(Ft, x), _sym(mm(mm(Ft, P), Ft.T) + process_noise(t, jerk_std).astype(P.dtype))
 
     times = jnp.asarray(times, dtype=x.dtype)
     means, covs = jax.vmap(one)(jnp.maximum(times, 0.0))
-    reversed_ = means[:, _DIM:2 * _DIM] @ x[_DIM:2 * _DIM] < 0  # (n,)
+    reversed_ = mm(means[:, _DIM:2 * _DIM], x[_DIM:2 * _DIM]) < 0  # (n,)
     first = jnp.argmax(reversed_)
     held = jnp.where((jnp.arange(times.shape[0]) >= first)[:, None] & jnp.any(reversed_),
                      means[first, :_DIM], means[:, :_DIM])

@@ -14,9 +14,8 @@ Reading of the paper (docs/design.md, "Reading the paper"):
   definite in float32). filterpy's ``KalmanFilter.update`` uses the same form.
 
 Process noise: continuous white-noise jerk with power spectral density ``jerk_std^2`` per axis,
-integrated exactly over ``dt`` (:func:`process_noise`; the model's matrices ``F(t)``, ``Q(t)``
-and the forecasts on any time grid live in :mod:`jaxplan.prediction.forecasting` and are
-re-exported here, so ``kalman.forecast``, ``kalman.damped_forecast`` etc. keep working).
+integrated exactly over ``dt`` (:func:`process_noise`; ``F(t)``, ``Q(t)`` and the forecasts live in
+:mod:`jaxplan.prediction.forecasting`, re-exported here: ``kalman.forecast`` etc. keep working).
 
 Everything here is pure and jittable; the model is a pytree whose numbers (dt, noise stds) are
 traced leaves, so it vmaps over obstacles, scenarios and noise settings. Invalid model numbers
@@ -30,8 +29,8 @@ Bad measurements never reach the state (traced rules, :func:`measurement_ok`):
 * the innovation gate: a measurement whose normalised innovation squared ``y^T S^-1 y``
   (:func:`innovation_nis`; chi-square, 3 dof) exceeds :data:`GATE_CHI2` = 100 (10 sigma) is
   rejected (predict only; docs/design.md, "The real-time loop", says how often ordinary frames
-  reach it). :func:`track_step` counts rejections
-  (``TrackState.gated``) and restarts the track at the measurement after
+  reach it). :func:`track_step` counts rejections (``TrackState.gated``) and restarts the track
+  at the measurement after
   :data:`RESTART_AFTER` in a row (a real jump). :func:`kf_update` / :func:`kf_filter` gate
   too, without restart; ``gate=jnp.inf`` switches the gate off.
 """
@@ -47,6 +46,7 @@ import numpy as np
 from jax import lax
 
 from jaxplan import _checks
+from jaxplan._precision import mm
 from jaxplan._pytree import concrete_or_none
 from jaxplan.prediction import forecasting
 from jaxplan.prediction.forecasting import (  # re-exported: kalman.forecast etc. keep working
@@ -159,7 +159,7 @@ def kf_predict(model: CAModel, x: jax.Array, P: jax.Array) -> tuple[jax.Array, j
         ``(x, P)`` predicted one step ``dt`` ahead.
     """
     F = model.F
-    return F @ x, _sym(F @ P @ F.T + model.Q)
+    return mm(F, x), _sym(mm(mm(F, P), F.T) + model.Q)
 
 
 def measurement_ok(z: jax.Array, R: jax.Array) -> jax.Array:
@@ -181,15 +181,15 @@ def _update(model: CAModel, x, P, z, R, gate):
     H = model.H
     ok = measurement_ok(z, R)
     R = jnp.where(ok, R, jnp.eye(_DIM, dtype=R.dtype))  # double-where: nothing bad enters
-    z_safe = jnp.where(ok, z, H @ x)
-    S = H @ P @ H.T + R
-    K = jnp.linalg.solve(S, H @ P).T  # P H^T S^-1, S and P symmetric
-    y = z_safe - H @ x
-    nis = y @ jnp.linalg.solve(S, y)
+    z_safe = jnp.where(ok, z, mm(H, x))
+    S = mm(mm(H, P), H.T) + R
+    K = jnp.linalg.solve(S, mm(H, P)).T  # P H^T S^-1, S and P symmetric
+    y = z_safe - mm(H, x)
+    nis = mm(y, jnp.linalg.solve(S, y))
     accepted = ok & ~(nis > gate)  # NaN nis = a NaN prior: passed on (loud), never hidden
-    x_post = x + K @ y
-    ikh = jnp.eye(P.shape[0], dtype=P.dtype) - K @ H
-    P_post = _sym(ikh @ P @ ikh.T + K @ R @ K.T)
+    x_post = x + mm(K, y)
+    ikh = jnp.eye(P.shape[0], dtype=P.dtype) - mm(K, H)
+    P_post = _sym(mm(mm(ikh, P), ikh.T) + mm(mm(K, R), K.T))
     return jnp.where(accepted, x_post, x), jnp.where(accepted, P_post, P), ok, accepted, nis
 
 

@@ -34,6 +34,7 @@ import optax
 from jax import lax
 
 from jaxplan import provenance
+from jaxplan._precision import mm
 
 __all__ = ["LSTMConfig", "LSTMParams", "init_params", "features", "apply", "loss_fn",
            "windows", "train", "save", "load"]
@@ -104,7 +105,7 @@ def features(zs: jax.Array, scale) -> tuple[jax.Array, jax.Array, jax.Array]:
 
 def _cell(params: LSTMParams, carry, x):
     h, c = carry
-    gates = x @ params.W_x + h @ params.W_h + params.b
+    gates = mm(x, params.W_x) + mm(h, params.W_h) + params.b
     i, f, g, o = jnp.split(gates, 4)
     c = jax.nn.sigmoid(f) * c + jax.nn.sigmoid(i) * jnp.tanh(g)
     h = jax.nn.sigmoid(o) * jnp.tanh(c)
@@ -127,7 +128,7 @@ def apply(params: LSTMParams, config: LSTMConfig, zs: jax.Array) -> jax.Array:
     H = config.hidden
     h0 = jnp.zeros((H,), params.W_x.dtype)
     (h, _), _ = lax.scan(lambda cr, x: _cell(params, cr, x), (h0, h0), feats)
-    disp = (h @ params.W_out + params.b_out).reshape(len(config.horizons), 3)
+    disp = (mm(h, params.W_out) + params.b_out).reshape(len(config.horizons), 3)
     out = anchor + config.scale * disp
     return jnp.where(ok, out, jnp.nan)
 

@@ -38,6 +38,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
+from jaxplan._precision import mm
 from jaxplan.prediction._motion_core import (
     CENTRE,
     Motion,
@@ -142,9 +143,9 @@ def min_jerk_reach(key: jax.Array, ts: jax.Array,
     starts = onset + jnp.concatenate([jnp.zeros((1,), dt), jnp.cumsum(durs + pauses)[:-1]])
     u = (ts[:, None] - starts[None, :]) / durs[None, :]  # (T, n_moves)
     s, ds, dds = _min_jerk_profile(u)
-    p = rest_pt + s @ deltas
-    v = (ds / durs) @ deltas
-    a = (dds / durs**2) @ deltas
+    p = rest_pt + mm(s, deltas)
+    v = mm(ds / durs, deltas)
+    a = mm(dds / durs**2, deltas)
     return Motion(p, v, a)
 
 
