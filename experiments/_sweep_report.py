@@ -50,6 +50,19 @@ def _reason(rep: dict, fb_active: np.ndarray, f, frame_rate: float, arrived: boo
     return "" if in_time else "late arrival"
 
 
+def limit_excess(rep: dict, robot, tol: float = 1e-6) -> str:
+    """Which Table 1/2 limits a run left (``''`` within all): the joint range, and per rate the
+    worst joint and its peak over the limit, e.g. ``"qddd J4 1.13x"`` (from a
+    :meth:`jaxplan.sim.Report.to_dict`'s ``q_in_range`` and ``max_abs_qd/qdd/qddd``)."""
+    out = [] if rep["q_in_range"] else ["q out of range"]
+    for name, lim in (("qd", robot.qd_max), ("qdd", robot.qdd_max), ("qddd", robot.qddd_max)):
+        ratio = np.asarray(rep[f"max_abs_{name}"], float) / np.asarray(lim, float)
+        j = int(np.argmax(ratio))
+        if ratio[j] > 1 + tol:
+            out.append(f"{name} J{j + 1} {ratio[j]:.3g}x")
+    return "; ".join(out)
+
+
 def scenario_row(index: int, trace, sc, rep: dict, robot, cfg) -> dict:
     """One scenario's outcome as plain JSON (``trace`` and ``sc`` unbatched, numpy leaves)."""
     f = trace.frames
@@ -75,6 +88,7 @@ def scenario_row(index: int, trace, sc, rep: dict, robot, cfg) -> dict:
         "robot_caused_onsets": rep["robot_caused_onsets"],
         "max_approach_speed": rep["max_approach_speed"], "first_contact_t": rep["first_contact_t"],
         "min_distance_m": rep["min_distance"], "within_limits": rep["within_limits"],
+        "limit_excess": limit_excess(rep, robot),
         "replans": counts["replans"], "fallbacks": counts["fallbacks"],
         "fallback_frames": counts["fallback_frames"], "triggered_frames": counts["triggered_frames"],
         # re-plans that waited a frame for a slot (--batch-mode compact; 0 otherwise)
@@ -147,7 +161,7 @@ def speed(chunks: list[dict]) -> dict:
 COLUMNS = ("index", "obstacles", "nominal_s", "arrived", "arrival_s", "arrival_ratio", "deadline_s",
            "arrived_in_time", "obstacles_leave", "leave_s", "contacts", "cause", "robot_caused_contacts",
            "obstacle_caused_contacts", "robot_caused_onsets", "max_approach_speed", "first_contact_t", "min_distance_m",
-           "within_limits", "replans", "fallbacks", "fallback_frames", "triggered_frames", "deferred_frames",
+           "within_limits", "limit_excess", "replans", "fallbacks", "fallback_frames", "triggered_frames", "deferred_frames",
            "stopped_at_end", "reason")
 
 

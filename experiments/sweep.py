@@ -23,7 +23,7 @@ or computed twice; results do not depend on --chunk). Then DIR gets:
                    min-distance and arrival-ratio quantiles, re-plans and fallbacks per scenario,
                    limit violations (deterministic: byte-identical for the same command and code)
   speed.json       scenario-frames/s of the loop (compile apart), MuJoCo check time, the device
-  scenarios.csv    one row per scenario, with the outcome and the reason when a run failed
+  scenarios.csv    one row per scenario: the outcome, the reason when a run failed, the limits it left
   clearance_cdf.png, arrival_ratio.png, outcomes.png   the same as pictures
   provenance.json  config, seed, versions, device, git commit
 
@@ -57,6 +57,7 @@ from jaxplan import provenance, realtime, scenarios, sim
 from jaxplan.robot import irb120
 
 FRAME_RATE = 30.0
+limit_excess = _sweep_report.limit_excess  # scenarios.csv's limit_excess column (public for tests)
 #: the sweep's own computing code outside jaxplan/ (its digest must match for a chunk to be reused)
 SOURCES = tuple(str(Path(__file__).with_name(n)) for n in ("sweep.py", "_sweep_report.py"))
 

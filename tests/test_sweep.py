@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import jaxplan
 from experiments import sweep
 
 ARGS = ["--scenarios", "3", "--seed", "5", "--frames", "24", "--particles", "4", "--archive", "4",
@@ -44,6 +45,7 @@ def test_outputs_and_their_consistency(swept):
         assert (r["cause"] == "none") == (int(r["contacts"]) == 0)
         assert int(r["robot_caused_onsets"]) == 0 or r["cause"] == "robot"  # an onset is a contact sample
         assert (r["reason"] != "") or r["arrived_in_time"] == "True"
+        assert (r["limit_excess"] == "") == (r["within_limits"] == "True")
     k = summary["contact_runs"]["count"]
     assert k == sum(int(r["contacts"]) > 0 for r in rows)
     lo, hi = summary["contact_runs"]["ci95"]
@@ -55,6 +57,17 @@ def test_outputs_and_their_consistency(swept):
     md = (swept / "summary.md").read_text()
     assert f"| runs with a MuJoCo robot-obstacle contact | {k} / 3 |" in md
     assert "--seed 5" in md and "--set trigger_margin=0.06" in md  # the command that reproduces it
+
+
+def test_limit_excess_names_the_limits_a_run_left():
+    robot = jaxplan.irb120()
+    ok = {"q_in_range": True, "max_abs_qd": 0.5 * np.asarray(robot.qd_max), "max_abs_qdd": np.asarray(robot.qdd_max),
+          "max_abs_qddd": np.zeros(6)}
+    assert sweep.limit_excess(ok, robot) == ""  # at a limit is within it
+    jerk = np.zeros(6)
+    jerk[3] = 1.13 * float(robot.qddd_max[3])
+    bad = ok | {"q_in_range": False, "max_abs_qddd": jerk}
+    assert sweep.limit_excess(bad, robot) == "q out of range; qddd J4 1.13x"
 
 
 def test_resume_after_a_lost_and_a_tampered_chunk_is_byte_identical(swept):
