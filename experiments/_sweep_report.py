@@ -52,9 +52,17 @@ def _reason(rep: dict, fb_active: np.ndarray, f, frame_rate: float, arrived: boo
 
 def limit_excess(rep: dict, robot, tol: float = 1e-6) -> str:
     """Which Table 1/2 limits a run left (``''`` within all): the joint range, and per rate the
-    worst joint and its peak over the limit, e.g. ``"qddd J4 1.13x"`` (from a
-    :meth:`jaxplan.sim.Report.to_dict`'s ``q_in_range`` and ``max_abs_qd/qdd/qddd``)."""
-    out = [] if rep["q_in_range"] else ["q out of range"]
+    worst joint and its peak over the limit, e.g. ``"q J5 +0.061 rad at 3.20 s; qddd J4 1.13x"``
+    (from a :meth:`jaxplan.sim.Report.to_dict`'s ``q_in_range``, ``q_excess``, ``q_out_t`` and
+    ``max_abs_qd/qdd/qddd``; a report without ``q_excess`` says ``q out of range``)."""
+    out = []
+    if not rep["q_in_range"]:
+        if "q_excess" in rep:
+            ex = np.asarray(rep["q_excess"], float)
+            j = int(np.argmax(ex))
+            out.append(f"q J{j + 1} +{ex[j]:.3g} rad at {rep['q_out_t']:.2f} s")
+        else:
+            out.append("q out of range")
     for name, lim in (("qd", robot.qd_max), ("qdd", robot.qdd_max), ("qddd", robot.qddd_max)):
         ratio = np.asarray(rep[f"max_abs_{name}"], float) / np.asarray(lim, float)
         j = int(np.argmax(ratio))

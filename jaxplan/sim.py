@@ -46,6 +46,8 @@ class Report:
         min_distance: smallest robot-obstacle signed distance (m) by ``mj_geomDistance``.
         max_abs_q, max_abs_qd, max_abs_qdd, max_abs_qddd: ``(6,)`` per-joint maxima.
         q_in_range: every sample inside the joint ranges (Table 1).
+        q_excess: ``(6,)`` rad, per joint the largest excursion beyond its range (0 inside).
+        q_out_t: time of the first sample outside a joint range (s; NaN if none).
         within_limits: every sample within Table 2's rate limits (and ranges), with ``tol``.
         energy_J: integral of |tau . qd| dt with tau from ``mj_inverse``.
         energy_per_joint_J: integral of sum_j |tau_j qd_j| dt.
@@ -86,6 +88,8 @@ class Report:
     first_contact_t: float = float("nan")
     contact_onsets: int = 0
     robot_caused_onsets: int = 0
+    q_excess: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(6))
+    q_out_t: float = float("nan")
 
     @property
     def cause(self) -> str:
@@ -283,7 +287,9 @@ def validate(trace_or_trajectory, scenario: Scenario, *, robot: Robot | None = N
     n = traj.t.shape[0]
     lo, hi = np.asarray(robot.q_min, float), np.asarray(robot.q_max, float)
     max_abs = [np.abs(x).max(axis=0) for x in (traj.q, traj.qd, traj.qdd, traj.qddd)]
-    q_in_range = bool(((traj.q >= lo - tol) & (traj.q <= hi + tol)).all())
+    beyond = np.maximum(np.maximum(traj.q - hi, lo - traj.q), 0.0)  # (n, 6) rad outside the range
+    out = np.flatnonzero((beyond > tol).any(axis=1)) if n else np.zeros(0, int)
+    q_in_range = out.size == 0
     rates_ok = all((m <= np.asarray(lim, float) * (1 + tol)).all() for m, lim in
                    zip(max_abs[1:], (robot.qd_max, robot.qdd_max, robot.qddd_max)))
     return Report(
@@ -297,4 +303,5 @@ def validate(trace_or_trajectory, scenario: Scenario, *, robot: Robot | None = N
         obstacle_caused_contacts=int(played.contacts - played.robot_caused),
         max_approach_speed=float(played.max_approach), first_contact_t=played.first_contact_t,
         contact_onsets=int(played.onsets), robot_caused_onsets=int(played.robot_onsets),
+        q_excess=beyond.max(axis=0) if n else np.zeros(lo.shape), q_out_t=float(traj.t[out[0]]) if out.size else float("nan"),
     )

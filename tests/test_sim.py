@@ -50,6 +50,27 @@ def test_far_obstacle_no_contact_and_limits(robot, nominal):
     np.testing.assert_allclose(rep.max_abs_qddd, 60 * h / T ** 3, rtol=1e-9)
 
 
+def test_range_excess_per_joint_and_when_it_began(robot, nominal):
+    sc, _ = nominal
+    far = sc.__class__(**{**sc.__dict__, "obstacle_p": sc.obstacle_p + 5.0})
+    q0 = np.zeros(6)
+    qg = q0.copy()
+    qg[4] = float(robot.q_max[4]) + 0.1  # J5 ends 0.1 rad beyond its range
+    T = 2.0
+    plan = trajectory.through_vias(jnp.asarray(q0), jnp.zeros(6), jnp.zeros(6), jnp.zeros((0, 6)), jnp.asarray(qg),
+                                   jnp.array([T]))
+    rep = sim.validate(plan, far, robot=robot, rate_hz=500.0)
+    assert not rep.q_in_range and not rep.within_limits
+    np.testing.assert_allclose(rep.q_excess, [0, 0, 0, 0, 0.1, 0], atol=1e-9)
+    # the rest-to-rest quintic q0 + h (10 s^3 - 15 s^4 + 6 s^5) crosses q_max at the root of this
+    frac = float(robot.q_max[4]) / qg[4]
+    s = [r.real for r in np.roots([6, -15, 10, 0, 0, -frac]) if abs(r.imag) < 1e-12 and 0 < r.real < 1][0]
+    assert s * T <= rep.q_out_t < s * T + 1 / 500 + 1e-9
+    traj = sim.from_plan(plan, 500.0)
+    inside = sim.validate(traj._replace(q=np.clip(traj.q, -1.0, 1.0)), far, robot=robot, rate_hz=500.0)
+    assert inside.q_in_range and np.all(inside.q_excess == 0) and np.isnan(inside.q_out_t)
+
+
 def test_energy_cross_check_against_objectives(robot, nominal):
     sc, plan = nominal
     rep = sim.validate(plan, sc, robot=robot, rate_hz=1000.0)

@@ -67,7 +67,10 @@ def test_limit_excess_names_the_limits_a_run_left():
     jerk = np.zeros(6)
     jerk[3] = 1.13 * float(robot.qddd_max[3])
     bad = ok | {"q_in_range": False, "max_abs_qddd": jerk}
-    assert sweep.limit_excess(bad, robot) == "q out of range; qddd J4 1.13x"
+    assert sweep.limit_excess(bad, robot) == "q out of range; qddd J4 1.13x"  # a report of before q_excess
+    excess = np.zeros(6)
+    excess[4] = 0.0612
+    assert sweep.limit_excess(bad | {"q_excess": excess, "q_out_t": 3.2}, robot) == "q J5 +0.0612 rad at 3.20 s; qddd J4 1.13x"
 
 
 def test_resume_after_a_lost_and_a_tampered_chunk_is_byte_identical(swept):
