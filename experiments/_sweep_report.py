@@ -32,6 +32,28 @@ def _leave_time(sc) -> float:
     return float(k[-1] * sc.truth_dt) if k.size else 0.0
 
 
+def warning(rep: dict, f, sc, frame_rate: float, trigger_margin: float) -> tuple[float, float]:
+    """How much warning the loop had of a run's first contact, and how fast the obstacles came:
+    ``(alarm_s, obstacle_speed)``.
+
+    ``alarm_s``: the first contact's time less the start of the alarm that preceded it -- the
+    first frame after the last one whose predicted clearance of the remaining plan was at least
+    ``trigger_margin`` (0 s: no frame before the contact raised one). ``obstacle_speed``: the
+    fastest obstacle's true speed at the first contact (m/s). Both NaN without a contact.
+    """
+    t0 = rep["first_contact_t"]
+    if not rep["contacts"] or not np.isfinite(t0):
+        return float("nan"), float("nan")
+    pred, t = np.asarray(f.predicted_clearance, float), np.asarray(f.t, float)
+    before = np.flatnonzero(t <= t0 + 1e-9)
+    calm = before[pred[before] >= trigger_margin]
+    start = calm[-1] + 1 if calm.size else 0
+    alarm = max(t0 - start / frame_rate, 0.0) if start <= before[-1] else 0.0
+    k = min(int(round(t0 / float(sc.truth_dt))), np.asarray(sc.obstacle_v).shape[0] - 1)
+    speed = np.linalg.norm(np.asarray(sc.obstacle_v, float)[k], axis=-1)[np.asarray(sc.obstacle_mask, bool)]
+    return float(alarm), float(speed.max()) if speed.size else float("nan")
+
+
 def _reason(rep: dict, fb_active: np.ndarray, f, frame_rate: float, arrived: bool, in_time: bool,
             leaves: bool) -> str:
     """Why a run is not a clean success ('' if it is)."""
@@ -84,6 +106,7 @@ def scenario_row(index: int, trace, sc, rep: dict, robot, cfg) -> dict:
     in_time = arrived and arrival <= deadline + 1e-9
     fb_active = metrics.fallback_active(f)
     counts = metrics.loop_counts(f)
+    alarm, obstacle_speed = warning(rep, f, sc, cfg.frame_rate, float(np.asarray(cfg.trigger_margin)))
     return {
         "index": index, "obstacles": int(np.sum(sc.obstacle_mask)),
         "nominal_s": nominal, "arrived": arrived, "arrival_s": float(arrival),
@@ -95,6 +118,7 @@ def scenario_row(index: int, trace, sc, rep: dict, robot, cfg) -> dict:
         "obstacle_caused_contacts": rep["obstacle_caused_contacts"],
         "robot_caused_onsets": rep["robot_caused_onsets"],
         "max_approach_speed": rep["max_approach_speed"], "first_contact_t": rep["first_contact_t"],
+        "alarm_s": alarm, "obstacle_speed": obstacle_speed,
         "min_distance_m": rep["min_distance"], "within_limits": rep["within_limits"],
         "limit_excess": limit_excess(rep, robot),
         "replans": counts["replans"], "fallbacks": counts["fallbacks"],
@@ -147,6 +171,9 @@ def summarise(rows: list[dict], cfg) -> dict:
         "limit_violation_runs": _rate(rows, lambda r: not r["within_limits"]),
         "min_distance_m": _quantiles(r["min_distance_m"] for r in rows),
         "arrival_ratio": _quantiles(r["arrival_ratio"] for r in rows),
+        # the warning a robot-caused contact run had, and how fast its obstacle came (warning())
+        "robot_caused_alarm_s": _quantiles(r["alarm_s"] for r in rows if r["cause"] == "robot"),
+        "robot_caused_obstacle_speed": _quantiles(r["obstacle_speed"] for r in rows if r["cause"] == "robot"),
         "per_scenario_mean": {k: float(np.mean([r[k] for r in rows])) for k in
                               ("replans", "fallbacks", "fallback_frames", "triggered_frames",
                                "deferred_frames")},
@@ -168,7 +195,7 @@ def speed(chunks: list[dict]) -> dict:
 
 COLUMNS = ("index", "obstacles", "nominal_s", "arrived", "arrival_s", "arrival_ratio", "deadline_s",
            "arrived_in_time", "obstacles_leave", "leave_s", "contacts", "cause", "robot_caused_contacts",
-           "obstacle_caused_contacts", "robot_caused_onsets", "max_approach_speed", "first_contact_t", "min_distance_m",
+           "obstacle_caused_contacts", "robot_caused_onsets", "max_approach_speed", "first_contact_t", "alarm_s", "obstacle_speed", "min_distance_m",
            "within_limits", "limit_excess", "replans", "fallbacks", "fallback_frames", "triggered_frames", "deferred_frames",
            "stopped_at_end", "reason")
 
@@ -258,10 +285,23 @@ def markdown(s: dict, command: str) -> str:
     q = s["min_distance_m"]
     L += ["", "MuJoCo minimum distance over each run (m), quantiles over runs: "
           + ", ".join(f"{k} {v:.3f}" for k, v in q.items() if v is not None), "",
+          _warning_line(s), "",
           "Per scenario (means): " + ", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in s["per_scenario_mean"].items()),
           "", "| reason (scenarios.csv) | runs |", "|---|---|"]
     L += [f"| {why or 'clean success'} | {n} |" for why, n in s["reasons"].items()]
     return "\n".join(L) + "\n"
+
+
+def _warning_line(s: dict) -> str:
+    """summary.md's line on the warning robot-caused contact runs had (:func:`warning`)."""
+    if s["robot_caused_contact_runs"]["count"] == 0:
+        return "Robot-caused contact runs: none."
+
+    def q(key, fmt):
+        return ", ".join(f"{k} {v:{fmt}}" for k, v in s[key].items() if v is not None)
+    return (f"Robot-caused contact runs, quantiles over runs: warning before the first contact (s) "
+            f"{q('robot_caused_alarm_s', '.2f')}; the fastest obstacle's speed then (m/s) "
+            f"{q('robot_caused_obstacle_speed', '.2f')}")
 
 
 def print_summary(s: dict) -> None:

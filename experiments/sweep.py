@@ -23,7 +23,8 @@ or computed twice; results do not depend on --chunk). Then DIR gets:
                    min-distance and arrival-ratio quantiles, re-plans and fallbacks per scenario,
                    limit violations (deterministic: byte-identical for the same command and code)
   speed.json       scenario-frames/s of the loop (compile apart), MuJoCo check time, the device
-  scenarios.csv    one row per scenario: the outcome, the reason when a run failed, the limits it left
+  scenarios.csv    one row per scenario: the outcome, the reason when a run failed, the limits it left,
+                   the warning a contact had (alarm_s) and how fast its obstacle came
   clearance_cdf.png, arrival_ratio.png, outcomes.png   the same as pictures
   provenance.json  config, seed, versions, device, git commit
 
@@ -57,7 +58,7 @@ from jaxplan import provenance, realtime, scenarios, sim
 from jaxplan.robot import irb120
 
 FRAME_RATE = 30.0
-limit_excess = _sweep_report.limit_excess  # scenarios.csv's limit_excess column (public for tests)
+limit_excess, warning = _sweep_report.limit_excess, _sweep_report.warning  # scenarios.csv columns (public for tests)
 #: the sweep's own computing code outside jaxplan/ (its digest must match for a chunk to be reused)
 SOURCES = tuple(str(Path(__file__).with_name(n)) for n in ("sweep.py", "_sweep_report.py"))
 
@@ -111,12 +112,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 #: the numeric loop settings ``--set`` may change (the traced fields of realtime.Config)
 SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap", "fallback_hysteresis",
             "fallback_velocity_decay", "fallback_closing_speed", "hold_braking", "fallback_retry", "choice_weights", "evasion_steps",
-            "kf_gate", "replan.margin", "replan.k_sigma",
-            "replan.limit_scale", "replan.self_margin", "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol")
+            "kf_gate", "replan.margin", "replan.k_sigma", "replan.limit_scale", "replan.self_margin",
+            "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol")
 
 
-#: the settings of SETTABLE that are bools (``--set hold_braking=false``)
-_BOOLEAN = ("hold_braking", "fallback_retry")
+_BOOLEAN = ("hold_braking", "fallback_retry")  # the settings of SETTABLE that are bools (--set hold_braking=false)
 
 #: the settings of SETTABLE that are comma-separated numbers, and what they must be
 _TUPLES = {"choice_weights": "three numbers S1,S2,S3",

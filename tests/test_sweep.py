@@ -46,6 +46,7 @@ def test_outputs_and_their_consistency(swept):
         assert int(r["robot_caused_onsets"]) == 0 or r["cause"] == "robot"  # an onset is a contact sample
         assert (r["reason"] != "") or r["arrived_in_time"] == "True"
         assert (r["limit_excess"] == "") == (r["within_limits"] == "True")
+        assert (r["alarm_s"] == "nan") == (int(r["contacts"]) == 0)
     k = summary["contact_runs"]["count"]
     assert k == sum(int(r["contacts"]) > 0 for r in rows)
     lo, hi = summary["contact_runs"]["ci95"]
@@ -71,6 +72,24 @@ def test_limit_excess_names_the_limits_a_run_left():
     excess = np.zeros(6)
     excess[4] = 0.0612
     assert sweep.limit_excess(bad | {"q_excess": excess, "q_out_t": 3.2}, robot) == "q J5 +0.0612 rad at 3.20 s; qddd J4 1.13x"
+
+
+def test_warning_before_the_first_contact_and_the_obstacle_speed():
+    from types import SimpleNamespace as NS
+    t = np.arange(10) / 30.0
+    pred = np.array([0.3, 0.2, 0.01, 0.2, 0.1, 0.04, 0.0, -0.02, -0.1, -0.1])  # calm until frame 4
+    f = NS(t=t, predicted_clearance=pred)
+    v = np.zeros((100, 2, 3))
+    v[:, 0, 0], v[:, 1, 1] = 0.5, 3.0  # the second obstacle is padding (masked): not counted
+    sc = NS(truth_dt=0.01, obstacle_v=v, obstacle_mask=np.array([True, False]))
+    rep = {"contacts": 4, "first_contact_t": 7.5 / 30.0}
+    alarm, speed = sweep.warning(rep, f, sc, 30.0, 0.05)
+    assert alarm == pytest.approx(7.5 / 30 - 5 / 30) and speed == pytest.approx(0.5)
+    # an alarm from the first frame on: the whole time before the contact
+    assert sweep.warning(rep, NS(t=t, predicted_clearance=pred - 1.0), sc, 30.0, 0.05)[0] == pytest.approx(7.5 / 30)
+    # no frame before the contact raised one: no warning
+    assert sweep.warning({"contacts": 1, "first_contact_t": 1.5 / 30}, f, sc, 30.0, 0.05)[0] == 0.0
+    assert all(np.isnan(sweep.warning({"contacts": 0, "first_contact_t": float("nan")}, f, sc, 30.0, 0.05)))
 
 
 def test_resume_after_a_lost_and_a_tampered_chunk_is_byte_identical(swept):

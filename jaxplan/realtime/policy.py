@@ -73,36 +73,68 @@ def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, offs
 
     One quintic to rest at ``q + carry (qd T / 2 + qdd T^2 / 12) + offset`` (``carry`` = 1: the
     stop point of a smooth deceleration; 0: brake and come back to ``q``; moved by ``offset``
-    rad, default 0) with the shortest T among 0.1 .. 3 s whose
+    rad, default 0; clipped into the joint ranges) with the shortest T among 0.1 .. 3 s whose
     samples respect the rate limits and whose jerk at the start is within ``jerk_jump`` times
     Table 2's of the executing jerk ``qddd`` (default 0; ``jerk_jump`` default inf: no bound;
     :class:`jaxplan.planner.ReplanParams`), followed by ``num_segments - 1`` hold segments (to keep
     the plan's static shape).
+
+    A rest point clipped to a joint's range makes that joint's quintic overshoot the range when
+    T is longer than its own stop needs. With three or more segments, those joints stop sooner
+    where they can: the first segment ends at the shortest T' < T at which each of them stops
+    inside its range within the rate limits, they hold there, and the other joints keep their
+    T-quintic, split at T' (so their motion is unchanged); then ``num_segments - 2`` holds.
     """
     Ts = jnp.linspace(0.1, 3.0, 30).astype(q.dtype)
     offset = jnp.zeros_like(q) if offset is None else jnp.asarray(offset, q.dtype)
     qddd = jnp.zeros_like(q) if qddd is None else qddd
-
-    def cand(T):
-        qf = q + carry * (qd * T / 2 + qdd * T * T / 12) + offset
-        qf = jnp.clip(qf, robot.q_min, robot.q_max)
-        c = tr.quintic_coeffs(T, q, qd, qdd, qf, jnp.zeros_like(q), jnp.zeros_like(q))
-        s = jnp.linspace(0.0, 1.0, 17).astype(q.dtype) * T
-        _, v, a, j = tr.quintic_eval(c[None], s[:, None])  # (17, 6)
-        lim = tr.limit_violations(robot, jnp.broadcast_to(qf, v.shape), v, a, j, scale=limit_scale)
-        jump = jnp.max(jnp.maximum(jnp.abs(j[0] - qddd) / robot.qddd_max - jerk_jump, 0.0))
-        bad = lim.velocity + lim.acceleration + lim.jerk + jump
-        return qf, bad
-
-    qfs, bad = jax.vmap(cand)(Ts)
+    qfs, coeffs, bad, rate_j, range_j = jax.vmap(
+        lambda T: _stop_candidate(robot, q, qd, qdd, T, limit_scale, offset, carry, qddd, jerk_jump))(Ts)
     i = jnp.argmax(bad <= 0)  # first feasible (0 if none: the shortest)
     i = jnp.where(jnp.any(bad <= 0), i, jnp.argmin(bad))
     T, qf = Ts[i], qfs[i]
-    hold = jnp.full((num_segments - 1,), 0.05, q.dtype)
-    knots_q = jnp.concatenate([q[None], jnp.broadcast_to(qf, (num_segments, NUM_JOINTS))])
     zeros = jnp.zeros((num_segments, NUM_JOINTS), q.dtype)
-    return tr.from_knots(knots_q, jnp.concatenate([qd[None], zeros]), jnp.concatenate([qdd[None], zeros]),
-                         jnp.concatenate([T[None], hold]))
+    knots_q = jnp.concatenate([q[None], jnp.broadcast_to(qf, (num_segments, NUM_JOINTS))])
+    knots_qd = jnp.concatenate([qd[None], zeros])
+    knots_qdd = jnp.concatenate([qdd[None], zeros])
+    durations = jnp.concatenate([T[None], jnp.full((num_segments - 1,), 0.05, q.dtype)])
+    if num_segments >= 3:
+        need = range_j[i] > 0  # (6,) these joints leave their range on the T-quintic
+        ok = jnp.all(~need | ((rate_j <= 0) & (range_j <= 0)), axis=-1) & (jnp.arange(Ts.shape[0]) < i)
+        split = jnp.any(need) & jnp.any(ok)
+        k = jnp.argmax(ok)
+        mid = tr.quintic_eval(coeffs[i][None], (Ts[k] * jnp.ones((1, NUM_JOINTS), q.dtype)))
+        zero = jnp.zeros_like(q)
+        mid_q, mid_qd, mid_qdd = (jnp.where(need, rest, m[0]) for rest, m in zip((qfs[k], zero, zero), mid[:3]))
+        end_q = jnp.where(need, qfs[k], qf)
+        split_q = jnp.concatenate([q[None], mid_q[None], jnp.broadcast_to(end_q, (num_segments - 1, NUM_JOINTS))])
+        split_qd = jnp.concatenate([qd[None], mid_qd[None], zeros[1:]])
+        split_qdd = jnp.concatenate([qdd[None], mid_qdd[None], zeros[1:]])
+        split_T = jnp.concatenate([Ts[k][None], (T - Ts[k])[None], jnp.full((num_segments - 2,), 0.05, q.dtype)])
+        knots_q, knots_qd, knots_qdd, durations = (jnp.where(split, a, b) for a, b in zip(
+            (split_q, split_qd, split_qdd, split_T), (knots_q, knots_qd, knots_qdd, durations)))
+    return tr.from_knots(knots_q, knots_qd, knots_qdd, durations)
+
+
+def _stop_candidate(robot: Robot, q, qd, qdd, T, limit_scale, offset, carry, qddd, jerk_jump):
+    """One stop of duration ``T`` (:func:`stop_plan`): ``(rest point (6,), coefficients (6, 6),
+    bad, per-joint rate excess (6,), per-joint range excess (6,))``. ``bad`` is the sum of the worst
+    velocity, acceleration, jerk and jerk-jump excesses (0 = within all); a joint's rate excess
+    is its worst of the four (<= 0 within), its range excess the largest excursion beyond its
+    range over 33 samples divided by the range's span (0 inside)."""
+    qf = q + carry * (qd * T / 2 + qdd * T * T / 12) + offset
+    qf = jnp.clip(qf, robot.q_min, robot.q_max)
+    c = tr.quintic_coeffs(T, q, qd, qdd, qf, jnp.zeros_like(q), jnp.zeros_like(q))
+    s = jnp.linspace(0.0, 1.0, 17).astype(q.dtype) * T
+    _, v, a, j = tr.quintic_eval(c[None], s[:, None])  # (17, 6)
+    lim = tr.limit_violations(robot, jnp.broadcast_to(qf, v.shape), v, a, j, scale=limit_scale)
+    jump_j = jnp.abs(j[0] - qddd) / robot.qddd_max - jerk_jump
+    bad = lim.velocity + lim.acceleration + lim.jerk + jnp.max(jnp.maximum(jump_j, 0.0))
+    rate_j = jnp.max(jnp.stack([jnp.max(jnp.abs(x), axis=0) / (limit_scale * m) - 1.0 for x, m in
+                                ((v, robot.qd_max), (a, robot.qdd_max), (j, robot.qddd_max))] + [jump_j]), axis=0)
+    p = tr.quintic_eval(c[None], (jnp.linspace(0.0, 1.0, 33).astype(q.dtype) * T)[:, None])[0]
+    range_j = jnp.max(jnp.maximum(jnp.maximum(p - robot.q_max, robot.q_min - p), 0.0), axis=0) / (robot.q_max - robot.q_min)
+    return qf, c, bad, rate_j, range_j
 
 
 def forecast_clearance(problem: planner.ReplanProblem, q, t) -> Array:
