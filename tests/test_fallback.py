@@ -1,5 +1,5 @@
 """The fallback's candidate score (:func:`jaxplan.realtime.fallback_score`) against its formula
-evaluated with the envelope's own clearance functions, and what it prefers."""
+evaluated with the envelope's own clearance functions, and what it prefers; the stop near a range."""
 
 import dataclasses
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jaxplan
-from jaxplan import envelope, realtime, scenarios, trajectory
+from jaxplan import envelope, realtime, scenarios, sim, trajectory
 
 
 @pytest.fixture(scope="module")
@@ -190,3 +190,29 @@ def test_fallback_choice_is_the_least_scored_candidate(robot):
     for carry in (1.0, 0.0):
         other = realtime.stop_plan(robot, problem.q0, problem.qd0, z, 3, 1.0, z, carry)
         assert float(score) <= float(score_fn(problem, other)[0]) * (1 + 1e-9)
+
+
+def test_stop_plan_keeps_a_joint_that_would_overshoot_its_range_inside_it(robot):
+    """J4 runs toward its upper limit: the one-quintic stop (two segments: no room to split)
+    overshoots the range, the three-segment stop holds J4 from its own shorter stop on and
+    moves every other joint exactly as the one-quintic stop does."""
+    q = jnp.asarray([-1.0129, 0.8937, -0.8519, 2.7405, 0.9776, 3.1439])
+    qd = jnp.asarray([-0.316, -0.5879, 0.1706, 0.3512, 0.9448, -0.84])
+    qdd = jnp.asarray([0.9298, -1.8218, -0.9455, -0.6032, -1.2866, 1.1628])
+    make = jax.jit(realtime.stop_plan, static_argnums=4)
+    single, split = make(robot, q, qd, qdd, 2, 0.9), make(robot, q, qd, qdd, 3, 0.9)
+    one, two = sim.from_plan(single, 2000.0), sim.from_plan(split, 2000.0)
+    lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
+    assert one.q[:, 3].max() > hi[3] + 1e-3  # the one-quintic stop leaves J4's range
+    assert (two.q <= hi + 1e-9).all() and (two.q >= lo - 1e-9).all()
+    for x, limit in ((two.qd, robot.qd_max), (two.qdd, robot.qdd_max), (two.qddd, robot.qddd_max)):
+        assert (np.abs(x).max(0) <= 0.9 * np.asarray(limit) * (1 + 2e-3)).all()
+    T = float(single.durations[0])
+    t = jnp.linspace(0.0, T, 301)
+    others = [0, 1, 2, 4, 5]
+    for a, b in zip(trajectory.sample(split, t), trajectory.sample(single, t)):
+        np.testing.assert_allclose(np.asarray(a)[:, others], np.asarray(b)[:, others], atol=1e-9)
+    pos, vel = trajectory.sample(split, jnp.asarray([0.0, float(split.duration)]))[:2]  # (start, end)
+    np.testing.assert_allclose(np.asarray(pos[0]), q, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(vel[0]), qd, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(vel[1]), 0.0, atol=1e-12)
