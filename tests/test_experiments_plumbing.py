@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from bad_inputs_common import float32_jax
 from experiments import _chunks
 from experiments._log import Progress
@@ -154,3 +156,10 @@ def test_bench_compile_table_is_the_committed_json():
         d = r["demo"]
         assert f"{d['compile_s']:.1f} s | {d['replan_median_ms']:.0f} ms | {d['frame_p95_ms']:.0f} ms |" in readme
         assert f"| {r['level']} | {r['kernel']['compile_s']:.1f} |" in text
+
+
+def test_stop_range_rejects_no_states():
+    from experiments import stop_range
+
+    with pytest.raises(ValueError, match="--states must be >= 1"):
+        stop_range.main(["--states", "0"])
