@@ -33,7 +33,8 @@ from jaxplan._pytree import static_field
 from jaxplan.moo import _common
 from jaxplan.moo.pareto_archive import Archive, concat
 from jaxplan.moo.problem import Problem, evaluate
-from jaxplan.moo.variation import ga_half, gaussian_mutation
+from jaxplan.moo.reductions import argmin_rows
+from jaxplan.moo.variation import ga_half, gaussian_mutation, random_member
 
 
 @jax.tree_util.register_dataclass
@@ -142,12 +143,7 @@ def pbi_pbest(archive: Archive, W, z, theta):
     d2 = jnp.sqrt(jnp.maximum(jnp.sum(Fz ** 2, axis=1, keepdims=True) - d1 ** 2, 0))
     pbi = d1 + theta * d2
     pbi = jnp.where(archive.valid[:, None] & ~jnp.isnan(pbi), pbi, jnp.inf)
-    return jnp.argmin(pbi, axis=0)
-
-
-def random_member(key, valid, shape):
-    """Uniformly random indices of valid rows."""
-    return jax.random.categorical(key, jnp.where(valid, 0.0, -jnp.inf), shape=shape)
+    return argmin_rows(pbi)[0]
 
 
 @jax.tree_util.register_dataclass

@@ -23,6 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplan.moo.reductions import argmin_rows
+
 
 def _valid(F, valid):
     F = jnp.asarray(F)
@@ -72,16 +74,15 @@ def r2_contributions_from_matrix(T, alive):
 
 def r2_contributions_and_involved(T, alive):
     """:func:`r2_contributions_from_matrix` and ``involved (A,)``: whether a row is the best or
-    second-best alive row of some weight (removing an uninvolved row changes no contribution)."""
+    second-best alive row of some weight (removing an uninvolved row changes no contribution).
+    NaN entries of ``T`` count as ``inf`` (the worst value); ties go to the first row."""
     A, K = T.shape
     rows = jnp.arange(A)[:, None]
-    Tm = jnp.where(alive[:, None], T, jnp.inf)
-    best_idx = jnp.argmin(Tm, axis=0)
-    best = jnp.min(Tm, axis=0)
+    Tm = jnp.where(alive[:, None] & ~jnp.isnan(T), T, jnp.inf)
+    best_idx, best = argmin_rows(Tm)
     is_best = rows == best_idx[None, :]
     T2 = jnp.where(is_best, jnp.inf, Tm)
-    second_idx = jnp.argmin(T2, axis=0)
-    second = jnp.min(T2, axis=0)
+    second_idx, second = argmin_rows(T2)
     gain = jnp.where(jnp.isfinite(best), second - jnp.where(jnp.isfinite(best), best, 0), 0)
     contrib = jnp.sum(jnp.where(is_best, gain[None, :], 0), axis=1) / K
     involved = jnp.any(is_best | (rows == second_idx[None, :]), axis=1)

@@ -31,6 +31,7 @@ from jaxplan.moo.indicators import (
     r2_contributions_from_matrix,
     tchebycheff_matrix,
 )
+from jaxplan.moo.reductions import descending_order
 
 
 @jax.tree_util.register_dataclass
@@ -73,16 +74,11 @@ def candidates_nd(cand: Archive):
     return nd & first_of_duplicates(cand.f, cand.violation, nd)
 
 
-def _order_by(score, keep):
-    """Indices: kept rows by descending score (stable), then the others."""
-    return jnp.argsort(-jnp.where(keep, score, -jnp.inf), stable=True)
-
-
 def update_crowding(cand: Archive, size: int) -> Archive:
     """Non-dominated candidates sorted by crowding distance (descending), first ``size`` kept."""
     nd = candidates_nd(cand)
     crowd = crowding_distance(cand.f, jnp.where(nd, 0, 1), nd)
-    return take(cand, _order_by(crowd, nd), size, nd)
+    return take(cand, descending_order(crowd, nd, size), size, nd)
 
 
 def normalised(F, keep, z, normalise: bool):
@@ -135,7 +131,7 @@ def update_r2(cand: Archive, size: int, W, z, normalise: bool = True, greedy: bo
 
         alive = lax.while_loop(cond, body, alive)
     contrib = r2_contributions_from_matrix(T, alive)
-    return take(cand, _order_by(contrib, alive), size, alive)
+    return take(cand, descending_order(contrib, alive, size), size, alive)
 
 
 def grid_cells(F, keep, div: int):

@@ -1,5 +1,6 @@
 """Variation operators: SBX crossover, polynomial mutation (as PlatEMO's OperatorGA/OperatorGAhalf
-write them), and the Gaussian (bare-bones) mutation of eq. (18).
+write them), the Gaussian (bare-bones) mutation of eq. (18), and a uniform draw of a valid row
+(:func:`random_member`: MMOPSO's gbest and mating choice).
 
 All take explicit keys and work on ``(N, n)`` batches; bounds are ``(n,)``.
 """
@@ -60,9 +61,13 @@ def polynomial_mutation(key, X, lower, upper, eta_m, p_m):
     span = upper - lower
     safe = jnp.where(span > 0, span, 1)
     e = jnp.asarray(eta_m, dt) + 1
-    lo_part = (2 * mu + (1 - 2 * mu) * (1 - (X - lower) / safe) ** e) ** (1 / e) - 1
-    hi_part = 1 - (2 * (1 - mu) + 2 * (mu - 0.5) * (1 - (upper - X) / safe) ** e) ** (1 / e)
-    delta = jnp.where(mu <= 0.5, lo_part, hi_part)
+    # delta = (2 mu + (1 - 2 mu)(1 - (X - lower)/span)^e)^(1/e) - 1 for mu <= 0.5, else
+    # 1 - (2 (1 - mu) + 2 (mu - 1/2)(1 - (upper - X)/span)^e)^(1/e): each branch's operands are
+    # selected before the two powers, so every element takes two powers instead of four.
+    low = mu <= 0.5
+    pw = (1 - jnp.where(low, X - lower, upper - X) / safe) ** e
+    root = jnp.where(low, 2 * mu + (1 - 2 * mu) * pw, 2 * (1 - mu) + 2 * (mu - 0.5) * pw) ** (1 / e)
+    delta = jnp.where(low, root - 1, 1 - root)
     X = jnp.where(site & (span > 0), X + span * delta, X)
     return jnp.clip(X, lower, upper)
 
@@ -97,3 +102,22 @@ def gaussian_mutation(key, x_pb, x_gb, form: str = "midpoint"):
         raise ValueError(f"gaussian_mutation: form must be 'midpoint' or 'printed', got {form!r}")
     std = jnp.abs(x_gb - x_pb)
     return mean + std * jax.random.normal(key, x_pb.shape, x_pb.dtype)
+
+
+def random_member(key, valid, shape):
+    """Uniformly random indices of valid rows: ``shape`` ints (0 when no row is valid).
+
+    The same draw as ``jax.random.categorical(key, where(valid, 0, -inf), shape=shape)``: that is
+    the argmax over valid rows of Gumbel noise ``-log(-log u)``, ``u ~ U(tiny, 1)`` of JAX's
+    default float; the Gumbel map is strictly increasing on every value ``u`` can take (tested
+    exhaustively in float32), so the argmax of ``u`` itself picks the same row without the two
+    logarithms, which were a third of an R2SMMOPSO iteration on the CPU.
+
+    Args:
+        key: PRNG key.
+        valid: ``(A,)`` bool.
+        shape: the output's shape (static tuple).
+    """
+    dt = jnp.result_type(float)
+    u = jax.random.uniform(key, (*shape, valid.shape[-1]), dt, minval=jnp.finfo(dt).tiny, maxval=1.0)
+    return jnp.argmax(jnp.where(valid, u, -jnp.inf), axis=-1)

@@ -1,0 +1,52 @@
+"""Index reductions for the optimisers' small matrices, written to vectorise on the CPU.
+
+XLA's CPU ``argmin`` over a non-minor axis is a variadic (value, index) reduce, and its sort
+does not vectorise either; on the ``(candidates, weights)`` matrices of an archive update both
+took most of the selection's time. These give the same indices as ``jnp.argmin`` and a stable
+``jnp.argsort`` (tested against them) from plain element-wise operations and reductions:
+
+* :func:`argmin_rows` - first row attaining the minimum of each column;
+* :func:`descending_order` - the kept rows by descending score (stable), then the others.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+__all__ = ["argmin_rows", "descending_order"]
+
+
+def argmin_rows(X):
+    """``(jnp.argmin(X, axis=0), jnp.min(X, axis=0))`` for NaN-free ``X (R, ...)``.
+
+    The index is the first row attaining the minimum, as ``jnp.argmin``; callers replace NaN
+    first (``jnp.argmin`` would return the first NaN, this the first row equal to the minimum).
+    """
+    m = jnp.min(X, axis=0)
+    rows = jnp.arange(X.shape[0]).reshape((-1,) + (1,) * (X.ndim - 1))
+    return jnp.min(jnp.where(X == m[None], rows, X.shape[0]), axis=0), m
+
+
+def descending_order(score, keep, size: int | None = None):
+    """Indices of the kept rows by descending score (ties by index), then the other rows.
+
+    ``jnp.argsort(-where(keep, score, -inf), stable=True)[:size]`` from pairwise comparisons
+    (a row's rank is the number of rows before it): ``O(C^2)`` work that vectorises, for the
+    ``C <= a few hundred`` candidates of an archive update. NaN scores rank with ``-inf``.
+
+    Args:
+        score: ``(C,)``.
+        keep: ``(C,)`` bool.
+        size: how many leading indices to return (static; None: all ``C``).
+
+    Returns:
+        ``(min(size, C),)`` int32.
+    """
+    key = -jnp.where(keep, score, -jnp.inf)
+    key = jnp.where(jnp.isnan(key), jnp.inf, key)
+    C = key.shape[0]
+    i = jnp.arange(C)
+    before = (key[None, :] < key[:, None]) | ((key[None, :] == key[:, None]) & (i[None, :] < i[:, None]))
+    rank = jnp.sum(before, axis=1)  # a permutation of 0..C-1
+    k = i[: C if size is None else min(size, C)]
+    return jnp.sum(jnp.where(rank[None, :] == k[:, None], i[None, :], 0), axis=1)
