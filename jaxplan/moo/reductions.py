@@ -7,32 +7,61 @@ took most of the selection's time. These give the same indices as ``jnp.argmin``
 
 * :func:`argmin_rows` - first row attaining the minimum of each column;
 * :func:`descending_order` - the kept rows by descending score (stable), then the others.
+
+On a GPU the plain ``jnp.argmin`` / ``jnp.argsort`` are faster (a batched sort is one kernel
+there, and the pairwise form costs ``O(C^2)``: the UF study at the CEC budget ran slower on an
+H100 with the pairwise forms), so each function picks its form per platform when it is lowered
+(``lax.platform_dependent``); the indices are the same either way.
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
+from jax import lax
 
 __all__ = ["argmin_rows", "descending_order"]
 
 
-def argmin_rows(X):
-    """``(jnp.argmin(X, axis=0), jnp.min(X, axis=0))`` for NaN-free ``X (R, ...)``.
-
-    The index is the first row attaining the minimum, as ``jnp.argmin``; callers replace NaN
-    first (``jnp.argmin`` would return the first NaN, this the first row equal to the minimum).
-    """
+def _argmin_rows_vectorised(X):
     m = jnp.min(X, axis=0)
     rows = jnp.arange(X.shape[0]).reshape((-1,) + (1,) * (X.ndim - 1))
-    return jnp.min(jnp.where(X == m[None], rows, X.shape[0]), axis=0), m
+    return jnp.min(jnp.where(X == m[None], rows, X.shape[0]), axis=0).astype(jnp.int32), m
+
+
+def _argmin_rows_plain(X):
+    return jnp.argmin(X, axis=0).astype(jnp.int32), jnp.min(X, axis=0)
+
+
+def argmin_rows(X):
+    """``(jnp.argmin(X, axis=0), jnp.min(X, axis=0))`` for NaN-free ``X (R, ...)``; int32 indices.
+
+    The index is the first row attaining the minimum, as ``jnp.argmin``; callers replace NaN
+    first (``jnp.argmin`` would return the first NaN, the CPU form the first row equal to the
+    minimum).
+    """
+    return lax.platform_dependent(X, cpu=_argmin_rows_vectorised, default=_argmin_rows_plain)
+
+
+def _sort_key(score, keep):
+    key = -jnp.where(keep, score, -jnp.inf)
+    return jnp.where(jnp.isnan(key), jnp.inf, key)
+
+
+def _order_pairwise(key, n: int):
+    C = key.shape[0]
+    i = jnp.arange(C)
+    before = (key[None, :] < key[:, None]) | ((key[None, :] == key[:, None]) & (i[None, :] < i[:, None]))
+    rank = jnp.sum(before, axis=1)  # a permutation of 0..C-1
+    k = i[:n]
+    return jnp.sum(jnp.where(rank[None, :] == k[:, None], i[None, :], 0), axis=1).astype(jnp.int32)
 
 
 def descending_order(score, keep, size: int | None = None):
     """Indices of the kept rows by descending score (ties by index), then the other rows.
 
-    ``jnp.argsort(-where(keep, score, -inf), stable=True)[:size]`` from pairwise comparisons
-    (a row's rank is the number of rows before it): ``O(C^2)`` work that vectorises, for the
-    ``C <= a few hundred`` candidates of an archive update. NaN scores rank with ``-inf``.
+    ``jnp.argsort(-where(keep, score, -inf), stable=True)[:size]``; on the CPU from pairwise
+    comparisons (a row's rank is the number of rows before it): ``O(C^2)`` work that vectorises,
+    for the ``C <= a few hundred`` candidates of an archive update. NaN scores rank with ``-inf``.
 
     Args:
         score: ``(C,)``.
@@ -42,11 +71,8 @@ def descending_order(score, keep, size: int | None = None):
     Returns:
         ``(min(size, C),)`` int32.
     """
-    key = -jnp.where(keep, score, -jnp.inf)
-    key = jnp.where(jnp.isnan(key), jnp.inf, key)
-    C = key.shape[0]
-    i = jnp.arange(C)
-    before = (key[None, :] < key[:, None]) | ((key[None, :] == key[:, None]) & (i[None, :] < i[:, None]))
-    rank = jnp.sum(before, axis=1)  # a permutation of 0..C-1
-    k = i[: C if size is None else min(size, C)]
-    return jnp.sum(jnp.where(rank[None, :] == k[:, None], i[None, :], 0), axis=1)
+    key = _sort_key(score, keep)
+    n = key.shape[0] if size is None else min(size, key.shape[0])
+    return lax.platform_dependent(
+        key, cpu=lambda k: _order_pairwise(k, n),
+        default=lambda k: jnp.argsort(k, stable=True)[:n].astype(jnp.int32))

@@ -105,13 +105,15 @@ def gaussian_mutation(key, x_pb, x_gb, form: str = "midpoint"):
 
 
 def random_member(key, valid, shape):
-    """Uniformly random indices of valid rows: ``shape`` ints (0 when no row is valid).
+    """Uniformly random indices of valid rows: ``shape`` int32 (0 when no row is valid).
 
-    The same draw as ``jax.random.categorical(key, where(valid, 0, -inf), shape=shape)``: that is
-    the argmax over valid rows of Gumbel noise ``-log(-log u)``, ``u ~ U(tiny, 1)`` of JAX's
-    default float; the Gumbel map is strictly increasing on every value ``u`` can take (tested
-    exhaustively in float32), so the argmax of ``u`` itself picks the same row without the two
-    logarithms, which were a third of an R2SMMOPSO iteration on the CPU.
+    The draw of ``jax.random.categorical(key, where(valid, 0, -inf), shape=shape)``: the argmax
+    over valid rows of Gumbel noise ``-log(-log u)``, ``u ~ U(tiny, 1)`` of JAX's default float.
+    On the CPU the Gumbel map is left out: it is strictly increasing on every value ``u`` can
+    take (tested exhaustively in float32), so the argmax of ``u`` itself picks the same row
+    without the two logarithms, which were a third of an R2SMMOPSO iteration there. Elsewhere
+    (a GPU, where the logarithms cost little) it is ``jax.random.categorical`` itself; the form
+    is picked when the function is lowered (``lax.platform_dependent``).
 
     Args:
         key: PRNG key.
@@ -119,5 +121,12 @@ def random_member(key, valid, shape):
         shape: the output's shape (static tuple).
     """
     dt = jnp.result_type(float)
-    u = jax.random.uniform(key, (*shape, valid.shape[-1]), dt, minval=jnp.finfo(dt).tiny, maxval=1.0)
-    return jnp.argmax(jnp.where(valid, u, -jnp.inf), axis=-1)
+
+    def argmax_uniform(key, valid):
+        u = jax.random.uniform(key, (*shape, valid.shape[-1]), dt, minval=jnp.finfo(dt).tiny, maxval=1.0)
+        return jnp.argmax(jnp.where(valid, u, -jnp.inf), axis=-1).astype(jnp.int32)
+
+    def categorical(key, valid):
+        return jax.random.categorical(key, jnp.where(valid, 0.0, -jnp.inf), shape=shape).astype(jnp.int32)
+
+    return jax.lax.platform_dependent(key, valid, cpu=argmax_uniform, default=categorical)
