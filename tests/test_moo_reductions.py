@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
+from jaxplan import moo
 from jaxplan.moo.reductions import argmin_rows, descending_order
 from jaxplan.moo.variation import random_member
 
@@ -70,3 +71,17 @@ def test_random_member_is_jax_categorical_in_float64():
             valid = jnp.arange(50) < 10 + seed
             want = jax.random.categorical(key, jnp.where(valid, 0.0, -jnp.inf), shape=(200,))
             np.testing.assert_array_equal(random_member(key, valid, (200,)), want)
+
+
+def test_r2_contributions_count_a_nan_row_as_the_worst():
+    """A member with a NaN objective is nobody's best: it contributes 0, and the others
+    contribute what they would without it (the brute force of eq. 16 on the rest)."""
+    rng = np.random.default_rng(3)
+    F = rng.uniform(0, 1, (9, 2))
+    W, z = moo.das_dennis(7, 2), np.zeros(2)
+    with_nan = F.copy()
+    with_nan[4, 1] = np.nan
+    got = np.asarray(moo.r2_contributions(with_nan, W, z))
+    want = np.asarray(moo.r2_contributions(np.delete(F, 4, 0), W, z))
+    assert got[4] == 0
+    np.testing.assert_allclose(np.delete(got, 4), want, atol=1e-12)
