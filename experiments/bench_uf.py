@@ -1,14 +1,19 @@
 """Benchmark: the paper's inertia study at the CEC 2009 budget as one batch, against pymoo's NSGA-II.
 
   jaxplan bench-uf [--evaluations 300000] [--seeds 20] [--num-particles 100] [--archive-size 100]
-                   [--functions 1 .. 10] [--pymoo-runs 2] [--out results/bench/uf.json]
+                   [--functions 1 .. 10] [--pymoo-runs 2] [--dispatch function|objective-count]
+                   [--out results/bench/uf.json]
 
 Ours: R2SMMOPSO with the four (a, b, c) groups of ``abc-study`` (``experiments/abc_study.py``,
-``GROUPS``) on UF1-UF10 (n = 30) x ``--seeds``, float32: one jitted call per objective count
-vmapped over groups x functions x seeds (the paper's four groups x 20 runs x 10 functions at
-300,000 evaluations are 240 M evaluations; issue #14 asks <= 20 s of GPU run time). Compile time is
-reported apart from run time, and the scoring (HV per group and function, on the host) apart from
-both. pymoo: its NSGA-II (pop ``--num-particles``) with the plain numpy UF1 objective
+``GROUPS``) on UF1-UF10 (n = 30) x ``--seeds``, float32 (the paper's four groups x 20 runs x 10
+functions at 300,000 evaluations are 240 M evaluations; issue #14 asks <= 20 s of GPU run time).
+``--dispatch function`` (default): one jitted call per function, vmapped over groups x seeds, the
+function static; ``--dispatch objective-count``: one call per objective count vmapped over groups x
+functions x seeds through ``jaxplan.moo.uf_family`` (two compiles instead of ten, but under vmap its
+``lax.switch`` evaluates every function of the family for every row: on a 2-core CPU the seven
+2-objective functions then run at well under half the speed; results before the option existed used
+this form). Both give the same archives. Compile time is reported apart from run time, and the
+scoring (HV per group and function, on the host) apart from both. pymoo: its NSGA-II (pop ``--num-particles``) with the plain numpy UF1 objective
 (``experiments/_numpy_uf.py``), ``--pymoo-runs`` runs one after another at the same budget, on this
 machine's CPU: its evaluations/s and the time it would take for our batch's evaluations. Writes
 ``--out`` (JSON: the config, the device, every number) and prints a summary. The same command runs
@@ -31,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--functions", type=int, nargs="+", default=list(range(1, 11)), metavar="K")
     parser.add_argument("--pymoo-runs", type=int, default=2,
                         help="pymoo NSGA-II runs on UF1 for its evaluations/s (0: none)")
+    parser.add_argument("--dispatch", choices=DISPATCH, default="function",
+                        help="one compiled call per function (default; the function static) or per "
+                             "objective count (uf_family's lax.switch: every branch runs under vmap)")
 
 
 def check_arguments(args) -> int:
@@ -55,8 +63,22 @@ def check_arguments(args) -> int:
     return uf_study.iterations("r2smmopso", args.evaluations, args.num_particles, args.archive_size)
 
 
+DISPATCH = ("function", "objective-count")
+
+
+def batches(functions, dispatch: str) -> dict[str, tuple[int, ...]]:
+    """The compiled calls of a run: name -> the UF numbers of its ``uf_family``, e.g.
+    ``{"uf1": (1,), ...}`` (``dispatch="function"``) or ``{"m2": (1, .., 7), "m3": (8, 9, 10)}``."""
+    from experiments import uf_study  # noqa: PLC0415
+
+    if dispatch == "function":
+        return {f"uf{k}": (k,) for k in sorted(set(functions))}
+    return {f"m{m}": ks for m, ks in uf_study.groups(tuple(functions)).items()}
+
+
 def _ours(args, iters: int) -> dict:
-    """The four groups on every function and seed: one compiled call per objective count."""
+    """The four groups on every function and seed: one compiled call per :func:`batches` entry
+    (a one-function ``uf_family`` is that function: ``lax.switch`` with one branch calls it)."""
     import jax  # noqa: PLC0415
     import jax.numpy as jnp  # noqa: PLC0415
     import numpy as np  # noqa: PLC0415
@@ -70,8 +92,8 @@ def _ours(args, iters: int) -> dict:
     axes = r2smmopso.Params(a=0, b=0, c=0, **{f: None for f in (
         "c_low", "c_high", "p_pbest", "mutation_rate", "pbi_theta", "eta_c", "p_c", "eta_m", "p_m")})
     keys = jax.vmap(jax.random.key)(jnp.arange(args.seeds, dtype=jnp.uint32))
-    out = {"groups": list(abc_study.GROUPS), "per_objective_count": {}, "hv_mean": {}}
-    for m, ks in uf_study.groups(tuple(args.functions)).items():
+    out = {"groups": list(abc_study.GROUPS), "per_call": {}, "hv_mean": {}}
+    for name, ks in batches(args.functions, args.dispatch).items():
         fam = uf_family(ks, dtype=jnp.float32)
         t0 = time.perf_counter()
         f = uf_study.batch_runner(r2smmopso, args.num_particles, args.archive_size, iters, axes)
@@ -84,13 +106,13 @@ def _ours(args, iters: int) -> dict:
         hv, _ = uf_study.score(F, valid, ks)
         t3 = time.perf_counter()
         evals = int(np.asarray(state.evaluations).sum())
-        out["per_objective_count"][f"m{m}"] = {"functions": list(ks), "compile_s": t1 - t0, "run_s": t2 - t1,
+        out["per_call"][name] = {"functions": list(ks), "compile_s": t1 - t0, "run_s": t2 - t1,
                                                "score_s": t3 - t2, "evaluations": evals}
         for i, k in enumerate(ks):
             out["hv_mean"][str(k)] = [float(v) for v in hv[:, i].mean(axis=1)]
-        log("bench-uf", f"m{m} ({len(ks)} functions): compile {t1 - t0:.1f} s, run {t2 - t1:.2f} s, "
+        log("bench-uf", f"{name} ({len(ks)} function{'s' * (len(ks) > 1)}): compile {t1 - t0:.1f} s, run {t2 - t1:.2f} s, "
             f"{evals:,} evaluations")
-    parts = out["per_objective_count"].values()
+    parts = out["per_call"].values()
     out["run_s"] = sum(p["run_s"] for p in parts)
     out["compile_s"] = sum(p["compile_s"] for p in parts)
     out["evaluations"] = sum(p["evaluations"] for p in parts)
