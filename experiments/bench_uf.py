@@ -8,7 +8,8 @@ Ours: R2SMMOPSO with the four (a, b, c) groups of ``abc-study`` (``experiments/a
 ``GROUPS``) on UF1-UF10 (n = 30) x ``--seeds``, float32 (the paper's four groups x 20 runs x 10
 functions at 300,000 evaluations are 240 M evaluations; issue #14 asks <= 20 s of GPU run time).
 ``--dispatch function`` (default): one jitted call per function, vmapped over groups x seeds, the
-function static; ``--dispatch objective-count``: one call per objective count vmapped over groups x
+plain ``uf(k)`` problem (no problem axis: a one-function family vmapped over its axis of 1 ran at
+half the speed); ``--dispatch objective-count``: one call per objective count vmapped over groups x
 functions x seeds through ``jaxplan.moo.uf_family`` (two compiles instead of ten, but under vmap its
 ``lax.switch`` evaluates every function of the family for every row: on a 2-core CPU the seven
 2-objective functions then run at well under half the speed; results before the option existed used
@@ -78,14 +79,14 @@ def batches(functions, dispatch: str) -> dict[str, tuple[int, ...]]:
 
 def _ours(args, iters: int) -> dict:
     """The four groups on every function and seed: one compiled call per :func:`batches` entry
-    (a one-function ``uf_family`` is that function: ``lax.switch`` with one branch calls it)."""
+    (``dispatch="function"``: the plain ``uf(k)``, no problem axis)."""
     import jax  # noqa: PLC0415
     import jax.numpy as jnp  # noqa: PLC0415
     import numpy as np  # noqa: PLC0415
 
     from experiments import abc_study, uf_study  # noqa: PLC0415
     from experiments._log import log  # noqa: PLC0415
-    from jaxplan.moo import r2smmopso, uf_family  # noqa: PLC0415
+    from jaxplan.moo import r2smmopso, uf, uf_family  # noqa: PLC0415
 
     groups = np.asarray(list(abc_study.GROUPS.values()), np.float32)  # (G, 3)
     params = r2smmopso.Params(*(jnp.asarray(groups[:, i]) for i in range(3)))
@@ -94,15 +95,19 @@ def _ours(args, iters: int) -> dict:
     keys = jax.vmap(jax.random.key)(jnp.arange(args.seeds, dtype=jnp.uint32))
     out = {"groups": list(abc_study.GROUPS), "per_call": {}, "hv_mean": {}}
     for name, ks in batches(args.functions, args.dispatch).items():
-        fam = uf_family(ks, dtype=jnp.float32)
+        one = args.dispatch == "function"
+        problem = uf(ks[0], dtype=jnp.float32) if one else uf_family(ks, dtype=jnp.float32)
         t0 = time.perf_counter()
-        f = uf_study.batch_runner(r2smmopso, args.num_particles, args.archive_size, iters, axes)
-        f = f.lower(keys, fam, params).compile()
+        f = uf_study.batch_runner(r2smmopso, args.num_particles, args.archive_size, iters, axes,
+                                  over_problems=not one)
+        f = f.lower(keys, problem, params).compile()
         t1 = time.perf_counter()
-        state, _ = f(keys, fam, params)
+        state, _ = f(keys, problem, params)
         jax.block_until_ready(state)
         t2 = time.perf_counter()
         F, valid = np.asarray(state.archive.f), np.asarray(state.archive.valid)  # (G, K, S, A, m)
+        if one:  # (G, S, A, m): the function's axis of 1 added on the host
+            F, valid = F[:, None], valid[:, None]
         hv, _ = uf_study.score(F, valid, ks)
         t3 = time.perf_counter()
         evals = int(np.asarray(state.evaluations).sum())

@@ -84,13 +84,16 @@ def igd_host(F: np.ndarray, k: int) -> float:
 
 
 def batch_runner(module: Any, num_particles: int, archive_size: int, num_iterations: int,
-                 param_axes: Any):
+                 param_axes: Any, over_problems: bool = True):
     """``f(keys (S,), family Problem (K leaves), params (with axis 0 where param_axes says))``
-    -> (state, trace) with leading axes (configs?, K, S); jitted once."""
+    -> (state, trace) with leading axes (configs?, K, S); jitted once. ``over_problems=False``:
+    ``f(keys, problem, params)`` for one problem (no ``K`` axis; a one-function family vmapped
+    over its axis of 1 ran at half the speed on the CPU)."""
     run = functools.partial(module.run, num_particles=num_particles, archive_size=archive_size,
                             num_iterations=num_iterations)
     f = jax.vmap(run, in_axes=(0, None, None))        # seeds
-    f = jax.vmap(f, in_axes=(None, 0, None))          # problems of the family
+    if over_problems:
+        f = jax.vmap(f, in_axes=(None, 0, None))      # problems of the family
     if param_axes is not None:
         f = jax.vmap(f, in_axes=(None, None, param_axes))  # configs
     return jax.jit(f)
