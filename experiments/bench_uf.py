@@ -8,8 +8,8 @@ Ours: R2SMMOPSO with the four (a, b, c) groups of ``abc-study`` (``experiments/a
 ``GROUPS``) on UF1-UF10 (n = 30) x ``--seeds``, float32 (the paper's four groups x 20 runs x 10
 functions at 300,000 evaluations are 240 M evaluations; issue #14 asks <= 20 s of GPU run time).
 ``--dispatch function`` (default): one jitted call per function, vmapped over groups x seeds, the
-plain ``uf(k)`` problem (no problem axis: a one-function family vmapped over its axis of 1 ran at
-half the speed); ``--dispatch objective-count``: one call per objective count vmapped over groups x
+plain ``uf(k)`` problem (``uf_family((k,))`` still switches over all seven or three functions of
+its objective count); ``--dispatch objective-count``: one call per objective count vmapped over groups x
 functions x seeds through ``jaxplan.moo.uf_family`` (two compiles instead of ten, but under vmap its
 ``lax.switch`` evaluates every function of the family for every row: on a 2-core CPU the seven
 2-objective functions then run at well under half the speed; results before the option existed used

@@ -87,8 +87,8 @@ def batch_runner(module: Any, num_particles: int, archive_size: int, num_iterati
                  param_axes: Any, over_problems: bool = True):
     """``f(keys (S,), family Problem (K leaves), params (with axis 0 where param_axes says))``
     -> (state, trace) with leading axes (configs?, K, S); jitted once. ``over_problems=False``:
-    ``f(keys, problem, params)`` for one problem (no ``K`` axis; a one-function family vmapped
-    over its axis of 1 ran at half the speed on the CPU)."""
+    ``f(keys, problem, params)`` for one problem (no ``K`` axis; ``uf_family((k,))`` would still
+    switch over every UF of its objective count, and under vmap run them all)."""
     run = functools.partial(module.run, num_particles=num_particles, archive_size=archive_size,
                             num_iterations=num_iterations)
     f = jax.vmap(run, in_axes=(0, None, None))        # seeds
