@@ -76,6 +76,24 @@ def r2_contributions_and_involved(T, alive):
     """:func:`r2_contributions_from_matrix` and ``involved (A,)``: whether a row is the best or
     second-best alive row of some weight (removing an uninvolved row changes no contribution).
     NaN entries of ``T`` count as ``inf`` (the worst value); ties go to the first row."""
+    contrib, involved, _, _ = r2_top_two(T, alive)
+    return contrib, involved
+
+
+def r2_top_two(T, alive):
+    """:func:`r2_contributions_and_involved` and each weight's best and second-best row.
+
+    Args:
+        T: ``(A, K)`` Tchebycheff values (NaN counts as ``inf``).
+        alive: ``(A,)`` bool.
+
+    Returns:
+        ``contrib (A,)`` (``-inf`` for dead rows), ``involved (A,)`` bool, ``best (K,)`` and
+        ``second (K,)`` int32: the first row attaining each column's smallest alive value, and the
+        first attaining the smallest among the others (a weight with fewer than two finite
+        alive values points at the first row of the all-``inf`` rest, which may be dead or the
+        best row itself).
+    """
     A, K = T.shape
     rows = jnp.arange(A)[:, None]
     Tm = jnp.where(alive[:, None] & ~jnp.isnan(T), T, jnp.inf)
@@ -86,7 +104,7 @@ def r2_contributions_and_involved(T, alive):
     gain = jnp.where(jnp.isfinite(best), second - jnp.where(jnp.isfinite(best), best, 0), 0)
     contrib = jnp.sum(jnp.where(is_best, gain[None, :], 0), axis=1) / K
     involved = jnp.any(is_best | (rows == second_idx[None, :]), axis=1)
-    return jnp.where(alive, contrib, -jnp.inf), involved
+    return jnp.where(alive, contrib, -jnp.inf), involved, best_idx, second_idx
 
 
 def r2_contributions(F, W, z, valid=None):

@@ -26,12 +26,8 @@ import jax.numpy as jnp
 from jax import lax
 
 from jaxplan.moo.dominance import crowding_distance, first_of_duplicates, non_dominated
-from jaxplan.moo.indicators import (
-    r2_contributions_and_involved,
-    r2_contributions_from_matrix,
-    tchebycheff_matrix,
-)
-from jaxplan.moo.reductions import descending_order
+from jaxplan.moo.indicators import r2_contributions_from_matrix, r2_top_two, tchebycheff_matrix
+from jaxplan.moo.reductions import ascending_ranks, descending_order
 
 
 @jax.tree_util.register_dataclass
@@ -92,6 +88,31 @@ def normalised(F, keep, z, normalise: bool):
     return Fz / jnp.where(ok, span, 1)[None, :]
 
 
+def _smallest_in_a_row(c, alive, best, second, need):
+    """The rows one-at-a-time removal of the smallest contribution would drop next, all at once.
+
+    Removing a row changes only the contributions of the rows that share a weight with it as
+    best and second best, and only upwards. So while the ascending order of ``c`` (ties by
+    index) reaches no weight whose best *and* second best it has both passed, each next row is
+    still the smallest: drop the longest such prefix, at least one row and at most ``need``.
+    Exactly the rows successive ``argmin`` s would drop (``tests/test_pareto_archive.py``).
+
+    Args:
+        c: ``(C,)`` contributions (any value on dead rows).
+        alive: ``(C,)`` bool, with no uninvolved rows.
+        best, second: ``(K,)`` each weight's best and second-best row (:func:`r2_top_two`).
+        need: how many rows are to go (>= 1).
+
+    Returns:
+        ``(C,)`` bool, the rows to drop.
+    """
+    C = alive.shape[0]
+    rank = ascending_ranks(jnp.where(alive, c, jnp.inf), alive)  # dead rows: C
+    closes = jnp.where(best == second, C, jnp.maximum(rank[best], rank[second]))
+    count = jnp.clip(jnp.min(closes), 1, need)
+    return alive & (rank < count)
+
+
 def update_r2(cand: Archive, size: int, W, z, normalise: bool = True, greedy: bool = True) -> Archive:
     """Truncate by R2 contribution (eq. 16).
 
@@ -118,15 +139,15 @@ def update_r2(cand: Archive, size: int, W, z, normalise: bool = True, greedy: bo
 
         def body(alive):
             # Rows that are no weight's best or second-best have contribution 0 and removing
-            # them changes no other contribution: drop as many as needed at once; otherwise
-            # drop the single smallest contributor. Same result as one-at-a-time greedy
+            # them changes no other contribution: drop as many as needed at once. Otherwise
+            # drop the smallest contributors, as many at once as one-at-a-time removal would
+            # pick in a row (:func:`_smallest_in_a_row`). Same result as one-at-a-time greedy
             # removal up to the order of ties.
-            c, involved = r2_contributions_and_involved(T, alive)
+            c, involved, best, second = r2_top_two(T, alive)
             neutral = alive & ~involved
             need = jnp.sum(alive) - size
             drop_neutral = neutral & (jnp.cumsum(neutral) <= need)
-            worst = jnp.argmin(jnp.where(alive, c, jnp.inf))
-            drop = jnp.where(jnp.any(neutral), drop_neutral, jnp.arange(alive.shape[0]) == worst)
+            drop = jnp.where(jnp.any(neutral), drop_neutral, _smallest_in_a_row(c, alive, best, second, need))
             return alive & ~drop
 
         alive = lax.while_loop(cond, body, alive)

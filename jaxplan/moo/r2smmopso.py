@@ -43,7 +43,9 @@ Choices the paper leaves open (each is a param):
   non-dominated candidates - ideal) before computing R2 contributions; objectives of a robot plan
   (s, J, rad/s^3) need it. ``normalise = False`` uses raw ``|f - z*|``.
 * *Truncation*: ``greedy = True`` (default) removes the smallest contributor one at a time and
-  recomputes; ``False`` keeps the largest contributions in one shot.
+  recomputes (computed several rows per step where that gives the same rows,
+  :func:`jaxplan.moo.pareto_archive.update_r2`); ``False`` keeps the largest contributions in
+  one shot.
 * *Weight vectors*: Das-Dennis with at most ``num_particles`` vectors, or ``weights``; the same
   set serves the PBI pbest and R2.
 * *Learning factors*: ``C1, C2 ~ U(c_low, c_high)`` per particle as MMOPSO (1.5, 2).

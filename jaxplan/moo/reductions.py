@@ -6,7 +6,8 @@ took most of the selection's time. These give the same indices as ``jnp.argmin``
 ``jnp.argsort`` (tested against them) from plain element-wise operations and reductions:
 
 * :func:`argmin_rows` - first row attaining the minimum of each column;
-* :func:`descending_order` - the kept rows by descending score (stable), then the others.
+* :func:`descending_order` - the kept rows by descending score (stable), then the others;
+* :func:`ascending_ranks` - each kept row's position among the kept rows by ascending key.
 
 On a GPU the plain ``jnp.argmin`` / ``jnp.argsort`` are faster (a batched sort is one kernel
 there, and the pairwise form costs ``O(C^2)``: the UF study at the CEC budget ran slower on an
@@ -19,7 +20,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax import lax
 
-__all__ = ["argmin_rows", "descending_order"]
+__all__ = ["argmin_rows", "ascending_ranks", "descending_order"]
 
 
 def _argmin_rows_vectorised(X):
@@ -76,3 +77,34 @@ def descending_order(score, keep, size: int | None = None):
     return lax.platform_dependent(
         key, cpu=lambda k: _order_pairwise(k, n),
         default=lambda k: jnp.argsort(k, stable=True)[:n].astype(jnp.int32))
+
+
+def _ranks_pairwise(key, keep):
+    C = key.shape[0]
+    i = jnp.arange(C)
+    before = keep[None, :] & ((key[None, :] < key[:, None])
+                              | ((key[None, :] == key[:, None]) & (i[None, :] < i[:, None])))
+    return jnp.where(keep, jnp.sum(before, axis=1), C).astype(jnp.int32)
+
+
+def _ranks_sorted(key, keep):
+    C = key.shape[0]
+    order = jnp.lexsort((jnp.where(keep, key, 0), ~keep))  # kept rows first, by key, ties by index
+    ranks = jnp.zeros((C,), jnp.int32).at[order].set(jnp.arange(C, dtype=jnp.int32))
+    return jnp.where(keep, ranks, C).astype(jnp.int32)
+
+
+def ascending_ranks(key, keep):
+    """Each kept row's position among the kept rows by ascending ``key`` (ties by index); ``C``
+    for the other rows. The kept rows' ranks are a permutation of ``0 .. sum(keep) - 1``.
+
+    On the CPU from pairwise comparisons (``O(C^2)``), elsewhere from a stable sort.
+
+    Args:
+        key: ``(C,)``, NaN-free on the kept rows.
+        keep: ``(C,)`` bool.
+
+    Returns:
+        ``(C,)`` int32.
+    """
+    return lax.platform_dependent(key, keep, cpu=_ranks_pairwise, default=_ranks_sorted)
