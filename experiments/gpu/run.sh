@@ -7,7 +7,8 @@
 # sweep (a compact sweep of seed 5000, float32: $SWEEP_N scenarios, default 1,024, in chunks of
 # $SWEEP_CHUNK, default 1,024, under $RES so that a later call resumes it), readings (readings --full, two readings);
 # the UF studies at the CEC 2009 budget (issue #14): uftest (the torch UF port against pygmo's
-# stored values), bench-uf (the four groups as one batch; bench-uf-pymoo the same with two pymoo runs
+# stored values), reductions (the optimisers' index reductions and R2 truncation tests: on a GPU
+# they take the sort-based forms), bench-uf (the four groups as one batch; bench-uf-pymoo the same with two pymoo runs
 # on the GPU host's CPU in the same process, for the ratio), abc (abc-study --full --no-grid),
 # uf-ours (uf-comparison --full, our four), evox (uf-comparison --full, EvoX's NSGA-II), readings-full.
 # The UF parts write under $RES (default .gpu_results/r, a carried ignored folder, so that a later
@@ -36,6 +37,7 @@ for part in "$@"; do
               --chunk ${SWEEP_CHUNK:-1024} --batch-mode compact --workers 16 --sim-rate 200 --out "$RES/sweep_gpu" ;;
     readings) timeout $(t 330) python3 -m jaxplan.cli readings --full --readings default,inverse_w --out "$OUT/readings" ;;
     uftest) python3 -m pytest -q -p no:cacheprovider tests/test_torch_uf.py ;;
+    reductions) python3 -m pytest -q -p no:cacheprovider tests/test_moo_reductions.py tests/test_r2_truncation.py ;;
     bench-uf) timeout $(t 420) python3 -m jaxplan.cli bench-uf --pymoo-runs 0 --out "$RES/bench_uf_gpu.json" ;;
     bench-uf-pymoo) timeout $(t 420) python3 -m jaxplan.cli bench-uf --pymoo-runs 2 --out "$OUT/bench_uf_gpu_pymoo.json" ;;
     abc) timeout $(t 550) python3 -m jaxplan.cli abc-study --full --no-grid --chunk 1 --out "$RES" ;;
