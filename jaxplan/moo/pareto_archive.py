@@ -95,7 +95,7 @@ def _smallest_in_a_row(c, alive, best, second, need):
     best and second best, and only upwards. So while the ascending order of ``c`` (ties by
     index) reaches no weight whose best *and* second best it has both passed, each next row is
     still the smallest: drop the longest such prefix, at least one row and at most ``need``.
-    Exactly the rows successive ``argmin`` s would drop (``tests/test_pareto_archive.py``).
+    Exactly the rows successive ``argmin`` s would drop (``tests/test_r2_truncation.py``).
 
     Args:
         c: ``(C,)`` contributions (any value on dead rows).

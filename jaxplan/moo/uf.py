@@ -249,9 +249,9 @@ def uf_family(ks, n_var: int = 30, dtype=None) -> Problem:
     ``fn(x, data)`` dispatches on ``data`` (the UF number) with ``lax.switch`` over every UF of
     the objective count (UF1-UF7 or UF8-UF10, whatever ``ks`` holds), so a whole study compiles
     once; under vmap every branch is evaluated and the right one selected. That is not free: on a
-    2-core CPU R2SMMOPSO at 100 particles / archive 100 ran UF1 through the 2-objective family at
-    under half the speed of ``uf(1)`` (``jaxplan bench-uf --dispatch``); for speed, run each
-    ``uf(k)`` on its own.
+    2-core CPU the paper's a/b/c study batch through the two families ran at 0.6x the speed of
+    one call per ``uf(k)`` (``jaxplan bench-uf --dispatch``, results/bench/uf_cpu_family.json
+    against uf_cpu.json); for speed, run each ``uf(k)`` on its own.
 
     Args:
         ks: UF numbers, all in 1..7 or all in 8..10.
