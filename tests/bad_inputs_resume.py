@@ -276,4 +276,6 @@ CASES = [
     _before_work("resume/bench-uf-budget-too-small", ["bench-uf", *_TINY, "--evaluations", "7"], "--evaluations",
                  out="uf.json"),
     cli_rejects("resume/bench-uf-out-is-a-folder", ["bench-uf", *_TINY, "--out", "/tmp"], "--out", "folder"),
+    _before_work("resume/bench-uf-dispatch-unknown", ["bench-uf", *_TINY, "--dispatch", "family"], "--dispatch",
+                 "invalid choice", out="uf.json"),
 ]
