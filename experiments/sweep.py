@@ -109,10 +109,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         + " (see jaxplan.realtime.Config; replan.* are planner.ReplanParams)")
 
 
-#: the numeric loop settings ``--set`` may change (the traced fields of realtime.Config)
+#: the numeric loop settings ``--set`` may change (realtime.Config's traced fields and improve_ratio)
 SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap", "fallback_hysteresis",
             "fallback_velocity_decay", "fallback_closing_speed", "hold_braking", "fallback_retry", "choice_weights", "evasion_steps",
-            "kf_gate", "replan.margin", "replan.k_sigma", "replan.limit_scale", "replan.self_margin",
+            "kf_gate", "improve_ratio", "replan.margin", "replan.k_sigma", "replan.limit_scale", "replan.self_margin",
             "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol")
 
 

@@ -324,6 +324,12 @@ GATE = [
             "Config.replan_latency_frames", "int >= 0"),
     rejects("library/config-replan-latency-float", lambda: realtime.Config(replan_latency_frames=0.5),
             "Config.replan_latency_frames", "int >= 0"),
+    rejects("library/config-improve-ratio-below-one", lambda: realtime.Config(improve_ratio=0.9),
+            "Config.improve_ratio", ">= 1"),
+    rejects("library/config-improve-ratio-nan", lambda: realtime.Config(improve_ratio=float("nan")),
+            "Config.improve_ratio", ">= 1"),
+    rejects("library/config-improve-period-zero", lambda: realtime.Config(improve_period=0),
+            "Config.improve_period", ">= 1"),
 ]
 
 MOO = [flags("library/uf-family-float32-under-x64", _uf_family_keeps_float32)]

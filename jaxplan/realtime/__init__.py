@@ -45,7 +45,7 @@ Public names (a contract): make_loop, Loop, LoopState, FrameInputs; run, run_bat
 batch_fn, BATCH_MODES, problem_at; (added) MESH_AXIS, compact_step, bucket_size, BUCKET_FRACTION,
 Prepared; Config, PREDICTIONS, OPTIMIZERS (an alias of
 ``jaxplan.moo.OPTIMIZERS``); Frame, Trace; choose, stop_plan, fallback_plan, fallback_choice, fallback_score, seed_candidates,
-SEED_DIRECTIONS, forecast_clearance, initial_plan, template_problem (``choose`` is
+SEED_DIRECTIONS, forecast_clearance, initial_plan, template_problem, improving (``choose`` is
 :func:`jaxplan.planner.choose`, re-exported).
 """
 
@@ -62,6 +62,7 @@ from jaxplan.realtime.policy import (
     seed_candidates,
     stop_plan,
 )
+from jaxplan.realtime.frame_step import improving
 from jaxplan.realtime.loop import FrameInputs, Loop, LoopState, Prepared, make_loop, template_problem
 from jaxplan.realtime.compact import BUCKET_FRACTION, bucket_size, compact_step
 from jaxplan.realtime.drivers import BATCH_MODES, MESH_AXIS, batch_fn, problem_at, run, run_batch, run_timed
@@ -72,5 +73,5 @@ __all__ = [
     "compact_step", "bucket_size", "BUCKET_FRACTION", "Prepared",
     "Config", "PREDICTIONS", "OPTIMIZERS", "Frame", "Trace",
     "choose", "stop_plan", "fallback_plan", "fallback_choice", "fallback_score", "seed_candidates", "SEED_DIRECTIONS", "forecast_clearance",
-    "initial_plan", "template_problem",
+    "initial_plan", "template_problem", "improving",
 ]

@@ -8,7 +8,9 @@ scenarios whose frame decides with the optimiser (triggered, not at the goal, no
 pending, the frame not unsafe) are gathered into a bucket of a static ``M`` slots, the optimiser
 runs once, vmapped over the bucket, and the decisions are scattered back. More than ``M``
 triggered scenarios: the rest wait a frame (``Frame.deferred``), those that waited longest first
-(then by index); an unsafe frame's plain stop needs no optimiser and never waits. Without a
+(then by index); a re-plan only to arrive sooner (``Config.improve_ratio``) takes a slot only
+after every other and without one is dropped, not deferred (the check comes again
+``improve_period`` frames later); an unsafe frame's plain stop needs no optimiser and never waits. Without a
 deferral every scenario's frames are those of ``batch_fn("vmap")`` (the same step, the same
 keys). The optimiser's cost per frame is ``M`` re-plans instead of ``B``.
 """
@@ -61,7 +63,9 @@ def compact_step(loop: Loop, states: LoopState, inputs, waited: Array, bucket: i
     p = jax.vmap(loop.prepare)(states, inputs)
     need = p.do & ~p.unsafe
     B = need.shape[0]
-    order = jnp.argsort(-jnp.where(need, waited, -1), stable=True)[:bucket]  # longest wait first
+    # longest wait first; a re-plan only to arrive sooner (p.improve) after every other
+    urgency = jnp.where(p.improve, waited, waited + loop.config.num_frames + 1)
+    order = jnp.argsort(-jnp.where(need, urgency, -1), stable=True)[:bucket]
     filled = need[order]
     slot = jnp.full((B,), bucket, jnp.int32).at[order].set(
         jnp.where(filled, jnp.arange(bucket, dtype=jnp.int32), bucket))
@@ -71,14 +75,15 @@ def compact_step(loop: Loop, states: LoopState, inputs, waited: Array, bucket: i
         return jax.tree_util.tree_map(lambda x: x[order], tree)
 
     num_vars = loop.template.num_vars
-    planned = jax.vmap(lambda s, k, ta, pr, fb: _replan(loop, s, k, ta, pr, fb, None))(
-        gather(p.state), gather(inputs.key), p.t_adopt[order], gather(p.problem), gather(p.fb_problem))
+    planned = jax.vmap(lambda s, k, ta, pr, fb, im: _replan(loop, s, k, ta, pr, fb, None, improve=im))(
+        gather(p.state), gather(inputs.key), p.t_adopt[order], gather(p.problem), gather(p.fb_problem),
+        p.improve[order])
     kept = jax.vmap(lambda s: _keep(loop, s, num_vars, None))(p.state)
     stopped = jax.vmap(lambda s, now: _unsafe_stop(loop, s, num_vars, now, None))(p.state, (p.t, p.q, p.qd, p.qdd))
     stop_now = p.do & p.unsafe
     d = _where_b(stop_now, stopped, kept)
     d = _where_b(chosen, jax.tree_util.tree_map(lambda x: x[jnp.minimum(slot, bucket - 1)], planned), d)
-    deferred = need & ~chosen
+    deferred = need & ~chosen & ~p.improve  # an improving re-plan without a slot is dropped (tried again later)
     states, frames = jax.vmap(loop.finish)(p, d, stop_now | chosen, inputs, deferred)
     return states, frames, jnp.where(deferred, waited + 1, 0)
 

@@ -24,7 +24,7 @@ OPTIMIZERS = moo.OPTIMIZERS
 
 #: the static sizes of :class:`Config` (ints >= 1)
 _SIZES = ("num_frames", "horizon_points", "num_particles", "archive_size", "num_iterations",
-          "num_segments", "num_samples", "kf_restart_after")
+          "num_segments", "num_samples", "kf_restart_after", "improve_period")
 #: the static model numbers of :class:`Config` (finite, > 0) and their units
 _STATIC_POSITIVE = (("frame_rate", "Hz"), ("horizon", "s"), ("t_min", "s"), ("t_max", "s"),
                     ("meas_std", "m"), ("fallback_closing_speed", "m/s"))
@@ -117,6 +117,18 @@ class Config:
             an unsafe frame needs no optimiser and starts at once. 0 is the idealised
             loop in which a re-plan takes no time. A real controller must finish the re-plan in
             L frames: :func:`jaxplan.realtime.run_timed` measures whether it does.
+        improve_ratio: a re-plan to arrive sooner (static, >= 1; default 1.25; ``inf``: never,
+            and the loop is the program it was before the option existed).
+            On an optimised plan with nothing else triggering, every ``improve_period`` frames,
+            the loop re-plans when one quintic from the current state to the goal in 1 / factor
+            of what is left of the plan stays within ``replan.limit_scale`` of Table 2 (a faster
+            move exists, obstacles aside), and chooses among the feasible members this factor
+            faster (duration times the factor at most what is left of the active plan at
+            adoption), by the usual rule. With none the active plan stays (no fallback:
+            it is still clear of the forecast). A plan made to wait for an obstacle, or to detour round
+            it, otherwise ran to its end after the obstacle had gone.
+        improve_period: frames between two checks for an improving re-plan (static int >= 1,
+            default 15: twice a second at 30 Hz).
         meas_std: the KF model's own measurement std (m), used only for a frame that brings no
             covariance; the loop's inputs always carry the camera's depth-dependent ``R``
             (:func:`jaxplan.prediction.camera.measurement_covs`), so the loop does not read it.
@@ -129,7 +141,8 @@ class Config:
             ReplanParams, or its ``limit_scale`` not in (0, 1]; ``jerk_std`` not finite and > 0
             (0 would make the filter trust its model and never re-plan); ``trigger_margin``,
             ``velocity_decay``, ``accel_decay`` or ``sigma_cap`` not finite and >= 0 (a NaN
-            trigger margin switches avoidance off); ``opt`` not None or the optimiser's
+            trigger margin switches avoidance off); ``improve_ratio`` not a number >= 1 (or
+            inf); ``opt`` not None or the optimiser's
             ``Params``. The traced fields are checked only where concrete (a study may vmap
             over them).
     """
@@ -166,6 +179,8 @@ class Config:
     kf_restart_after: int = static_field(RESTART_AFTER)
     evasion_steps: tuple = static_field((0.0, 0.1, 0.2, 0.35))
     replan_latency_frames: int = static_field(1)
+    improve_ratio: float = static_field(1.25)
+    improve_period: int = static_field(15)
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
@@ -188,6 +203,9 @@ class Config:
             raise bad_value("Config.evasion_steps", steps, "a tuple of finite numbers >= 0 (rad) starting with 0.0")
         if not self.t_max > self.t_min:
             raise bad_value("Config.t_max", self.t_max, f"> Config.t_min = {self.t_min} (s)")
+        r = self.improve_ratio
+        if isinstance(r, (bool, np.bool_)) or not isinstance(r, (int, float, np.integer, np.floating)) or not r >= 1.0:
+            raise bad_value("Config.improve_ratio", r, "a real number >= 1 (static; inf: no re-plans to arrive sooner)")
         if not isinstance(self.warm_start, (bool, np.bool_)):
             raise bad_value("Config.warm_start", self.warm_start, "a bool")
         self._check_traced()

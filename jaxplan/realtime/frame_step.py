@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from typing import TYPE_CHECKING, NamedTuple
 
 import jax
@@ -36,6 +37,8 @@ class _Decision(NamedTuple):
     F: Array
     evaluations: Array
     fallback: Array
+    # () bool: an improving re-plan found nothing faster, so the active plan stays (nothing to adopt)
+    kept: Array
 
 
 
@@ -172,27 +175,59 @@ def _commit(cfg, state: LoopState, d: _Decision, do, unsafe, adopted, **fields):
         pending_fallback=_pick(later, d.fallback, state.pending_fallback), **fields), adopted | now
 
 
+def improving(loop: Loop, state: LoopState, frame, t, q, qd, qdd, triggered, at_goal):
+    """5b. Whether this frame re-plans only to arrive sooner (``Config.improve_ratio``, ``r``).
+
+    Every ``improve_period`` frames, on an optimised plan (some re-plan has filled the archive;
+    no fallback, nothing pending, nothing else triggering): when one quintic from the state
+    ``(q, qd, qdd)`` at ``t`` to rest at the goal, in ``1 / r`` of what is left of the plan, keeps
+    its dense samples within ``replan.limit_scale`` of Table 2 -- a move ``r`` times faster
+    exists, obstacles aside (the re-plan then asks the optimiser for one that is also clear).
+    The initial plan is never the one improved (it is the nominal move). () bool."""
+    cfg, robot = loop.config, loop.robot
+    if math.isinf(cfg.improve_ratio):
+        return jnp.asarray(False)
+    remaining = state.plan.duration - (t - state.plan_t0)
+    T = remaining / cfg.improve_ratio
+    z = jnp.zeros_like(q)
+    coeffs = tr.quintic_coeffs(T, q, qd, qdd, state.scenario.q_goal.astype(q.dtype), z, z)  # (6, 6)
+    s = jnp.linspace(0.0, 1.0, 17, dtype=q.dtype)[:, None]
+    lim = tr.limit_violations(robot, *tr.quintic_eval(coeffs, s * T), scale=cfg.replan.limit_scale)
+    possible = (lim.position <= 0) & (lim.velocity <= 0) & (lim.acceleration <= 0) & (lim.jerk <= 0)
+    optimised = jnp.any(state.archive_valid) & ~state.fallback & ~state.pending
+    long_enough = T >= cfg.num_segments * cfg.t_min  # the box's shortest plan
+    return ((frame % cfg.improve_period) == 0) & long_enough & possible & optimised & ~triggered & ~at_goal
+
+
 def _decide(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, fb_problem, do, unsafe,
-            now) -> _Decision:
+            now, improve) -> _Decision:
     """6. Re-plan where ``do`` (only the frames that need it pay), else keep; on an ``unsafe``
     frame a plain stop from ``now = (t_now, q, qd, qdd)``, the state at this frame (a
-    ``lax.switch``: keep, re-plan, stop)."""
+    ``lax.switch``: keep, re-plan, stop). ``improve``: the re-plan is only to arrive sooner
+    (:func:`improving`)."""
     branch = jnp.where(do, jnp.where(unsafe, 2, 1), 0)
     return jax.lax.switch(branch, [functools.partial(_keep, loop, state, problem.num_vars),
-                                   functools.partial(_replan, loop, state, key, t, problem, fb_problem),
+                                   functools.partial(_replan, loop, state, key, t, problem, fb_problem,
+                                                     improve=improve),
                                    functools.partial(_unsafe_stop, loop, state, problem.num_vars, now)], None)
 
 
-def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, fb_problem, _) -> _Decision:
+def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem, fb_problem, _,
+            improve=False) -> _Decision:
     """Optimise from the problem's start state (seeds and the warm-start archive), choose the
     feasible member nearest the ideal point (:func:`jaxplan.planner.choose`); nothing feasible:
     the fallback stop (:func:`jaxplan.realtime.fallback_choice`, against ``fb_problem``'s
     undamped forecast), or the fallback in progress kept under ``Config.fallback_hysteresis``.
-    The plan starts at ``t`` (a kept fallback at its own start)."""
+    The plan starts at ``t`` (a kept fallback at its own start). An ``improve`` re-plan
+    (:func:`improving`) chooses among the feasible members ``improve_ratio`` times faster than
+    what is left of the active plan at ``t`` (the same rule); with none the active plan stays."""
     cfg = loop.config
     mproblem = moo.Problem(fn=_fitness, lower=problem.lower, upper=problem.upper, num_objectives=3,
                            data=problem)
+    remaining = state.plan.duration - (t - state.plan_t0)
     seeds = seed_candidates(problem, cfg.replan.limit_scale)
+    if not math.isinf(cfg.improve_ratio):
+        seeds = jnp.concatenate([seeds, _sooner_rows(problem, remaining / cfg.improve_ratio)])
     x0, v0 = seeds, jnp.ones((seeds.shape[0],), bool)
     if cfg.warm_start:
         x0 = jnp.concatenate([seeds, state.archive_x])
@@ -201,7 +236,10 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
         key, mproblem, cfg.optimizer_params(), num_particles=cfg.num_particles,
         archive_size=cfg.archive_size, num_iterations=cfg.num_iterations, x0=x0, x0_valid=v0)
     X, F, valid = moo.archive(opt_state)
-    i, feasible = planner.choose(F, opt_state.archive.violation, valid, jnp.asarray(cfg.choice_weights, F.dtype))
+    weights = jnp.asarray(cfg.choice_weights, F.dtype)
+    # an improving re-plan chooses among the members improve_ratio times faster than what is left
+    faster = F[:, 0] * jnp.asarray(cfg.improve_ratio, F.dtype) <= remaining  # (inf: improve is False)
+    i, feasible = planner.choose(F, opt_state.archive.violation, valid & (faster | ~improve), weights)
     x = X[i]
     new_plan = planner.decode(problem, x)
     closing = cfg.fallback_closing_speed  # static: a Python number, as the constant it replaced
@@ -212,14 +250,33 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
     old_score, _ = fallback_score(fb_problem, state.plan, offset=t - state.plan_t0, closing_speed=closing)
     keep_old = ~feasible & state.fallback & (old_score <= cfg.fallback_hysteresis * stop_score)
     stop = _pick(keep_old, state.plan, stop)
-    plan = jax.tree_util.tree_map(lambda a, b: jnp.where(feasible, a, b), new_plan, stop)
+    kept = improve & ~feasible
+    stop = _pick(kept, state.plan, stop)
+    keep_old = keep_old | kept
+    plan = jax.tree_util.tree_map(lambda a, b: jnp.where(feasible & ~kept, a, b), new_plan, stop)
     # warm start: keep the previous archive if this one found nothing usable
     keep_new = jnp.any(valid)
     archive_x = jnp.where(keep_new, X, state.archive_x)
     archive_valid = jnp.where(keep_new, valid, state.archive_valid)
     return _Decision(plan=plan, plan_t0=jnp.where(keep_old, state.plan_t0, t), archive_x=archive_x, archive_valid=archive_valid,
                      feasible=feasible, x=x, F=F[i], evaluations=opt_trace.evaluations[-1].astype(jnp.int32),
-                     fallback=~feasible)
+                     fallback=~feasible & ~kept, kept=kept)
+
+
+def _sooner_rows(problem: planner.ReplanProblem, T) -> Array:
+    """Seed rows ``(2, D)`` for arriving sooner: the one quintic from the problem's state to rest
+    at the goal in ``T`` and in ``0.85 T`` (s; what :func:`improving` checks), as ``K`` equal
+    segments through its positions at ``k T / K``, clipped into the box."""
+    K, q0 = problem.num_segments, problem.q0
+    z = jnp.zeros_like(q0)
+    rows = []
+    for f in (1.0, 0.85):
+        Tf = jnp.maximum(f * T, K * problem.lower[-K:].max())
+        coeffs = tr.quintic_coeffs(Tf, q0, problem.qd0, problem.qdd0, problem.qg, z, z)
+        frac = (jnp.arange(1, K) / K).astype(q0.dtype)[:, None]
+        vias = tr.quintic_eval(coeffs, frac * Tf)[0]  # (K - 1, 6)
+        rows.append(jnp.concatenate([vias.reshape(-1), jnp.full((K,), Tf / K, q0.dtype)]))
+    return jnp.clip(jnp.stack(rows), problem.lower, problem.upper)
 
 
 def _unsafe_stop(loop: Loop, state: LoopState, num_vars: int, now, _) -> _Decision:
@@ -232,7 +289,7 @@ def _unsafe_stop(loop: Loop, state: LoopState, num_vars: int, now, _) -> _Decisi
     return _Decision(plan=halt, plan_t0=t, archive_x=state.archive_x, archive_valid=state.archive_valid,
                      feasible=jnp.asarray(False), x=jnp.zeros((num_vars,), dtype),
                      F=jnp.full((3,), jnp.nan, dtype), evaluations=jnp.asarray(0, jnp.int32),
-                     fallback=jnp.asarray(True))
+                     fallback=jnp.asarray(True), kept=jnp.asarray(False))
 
 
 def _keep(loop: Loop, state: LoopState, num_vars: int, _) -> _Decision:
@@ -241,7 +298,7 @@ def _keep(loop: Loop, state: LoopState, num_vars: int, _) -> _Decision:
     return _Decision(plan=state.plan, plan_t0=state.plan_t0, archive_x=state.archive_x,
                      archive_valid=state.archive_valid, feasible=jnp.asarray(False),
                      x=jnp.zeros((num_vars,), dtype), F=jnp.full((3,), jnp.nan, dtype),
-                     evaluations=jnp.asarray(0, jnp.int32), fallback=state.fallback)
+                     evaluations=jnp.asarray(0, jnp.int32), fallback=state.fallback, kept=jnp.asarray(False))
 
 
 def _fitness(x, problem):

@@ -35,7 +35,7 @@ from jaxplan import trajectory as tr
 from jaxplan.prediction import camera as camera_mod
 from jaxplan.prediction import kalman
 from jaxplan.realtime.config import Config
-from jaxplan.realtime.frame_step import _adopt, _advance, _check_plan, _commit, _decide, _forecast, _sense
+from jaxplan.realtime.frame_step import _adopt, _advance, _check_plan, _commit, _decide, _forecast, _sense, improving
 from jaxplan.realtime.policy import initial_plan
 from jaxplan.realtime.trace import Frame, Trace
 from jaxplan.robot import Robot, irb120
@@ -205,7 +205,7 @@ class Loop(NamedTuple):
         """
         p = self.prepare(state, inputs)
         d = _decide(self, p.state, inputs.key, p.t_adopt, p.problem, p.fb_problem, p.do, p.unsafe,
-                    (p.t, p.q, p.qd, p.qdd))
+                    (p.t, p.q, p.qd, p.qdd), p.improve)
         return self.finish(p, d, p.do, inputs, jnp.asarray(False))
 
     def prepare(self, state: LoopState, inputs: FrameInputs) -> Prepared:
@@ -227,6 +227,8 @@ class Loop(NamedTuple):
         bad = bad | (scenario.obstacle_mask & ~jnp.all(jnp.isfinite(p_true), axis=-1))
         unsafe = jnp.any(bad)
         pred, at_goal, triggered = _check_plan(self, state, t, q, fc, lead, unsafe)
+        improve = improving(self, state, inputs.frame, t, q, qd, qdd, triggered, at_goal)
+        triggered = triggered | improve
         problem, t_adopt = self._adoption_problem(state, inputs.frame, fc)
         # a stop in progress is kept; one re-plan at a time (an unsafe frame stops at once)
         do = triggered & ~at_goal & ~(unsafe & state.fallback) & (~state.pending | unsafe)
@@ -235,14 +237,15 @@ class Loop(NamedTuple):
         return Prepared(state=state, adopted=adopted, t=t, q=q, qd=qd, qdd=qdd, tracks=tracks, last_z=last_z,
                         gated=gated, forecast=fc, estimate=estimate, p_true=p_true, unsafe=unsafe,
                         predicted_clearance=pred, at_goal=at_goal, triggered=triggered, problem=problem,
-                        fb_problem=fb_problem, t_adopt=t_adopt, do=do)
+                        fb_problem=fb_problem, t_adopt=t_adopt, do=do, improve=improve)
 
     def finish(self, p: Prepared, d, do, inputs: FrameInputs, deferred) -> tuple[LoopState, Frame]:
         """The frame after its decision ``d`` (taken where ``do``): commit, and what it records.
 
         ``deferred``: () bool, a triggered re-plan waited for a slot (compaction); recorded."""
         scenario, fc = p.state.scenario, p.forecast
-        replanned, fell_back = do & d.feasible, do & ~d.feasible
+        do = do & ~d.kept  # an improving re-plan that found nothing faster changes nothing
+        replanned, fell_back = do & d.feasible, do & d.fallback
         true_obs = envelope.Obstacles(a=p.p_true, b=p.p_true, radius=scenario.obstacle_radius,
                                       mask=scenario.obstacle_mask)
         true_clear = envelope.clearance(self.robot, p.q, true_obs)
@@ -283,6 +286,7 @@ class Prepared(NamedTuple):
     fb_problem: planner.ReplanProblem
     t_adopt: Array
     do: Array
+    improve: Array  # () bool: the re-plan of ``do`` is only to arrive sooner (``Config.improve_ratio``)
 
 
 def _duration_upper(robot: Robot, q, qg, t_min):
