@@ -11,8 +11,8 @@ triggered scenarios: the rest wait a frame (``Frame.deferred``), those that wait
 (then by index); a re-plan only to arrive sooner (``Config.improve_ratio``) takes a slot only
 after every other and without one is dropped, not deferred (the check comes again
 ``improve_period`` frames later); an unsafe frame's plain stop needs no optimiser and never waits. Without a
-deferral every scenario's frames are those of ``batch_fn("vmap")`` (the same step, the same
-keys). The optimiser's cost per frame is ``M`` re-plans instead of ``B``.
+deferral or a dropped re-plan every scenario's frames are those of ``batch_fn("vmap")`` (the
+same step, the same keys). The optimiser's cost per frame is ``M`` re-plans instead of ``B``.
 """
 
 from __future__ import annotations
