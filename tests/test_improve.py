@@ -42,11 +42,32 @@ def _check(loop, state, frame, t=0.0):
                                    jnp.asarray(False), jnp.asarray(False)))
 
 
+def _numpy_possible(robot, state, qg, ratio, limit_scale, t=0.0) -> bool:
+    """Independent of jaxplan's quintic code: per joint, the quintic from the plan's state at ``t``
+    to rest at ``qg`` in (what is left) / ratio from a 6 x 6 boundary-value solve, 17 samples
+    within ``limit_scale`` of Table 2 and inside the joint range."""
+    q, qd, qdd = (np.asarray(x[0], float) for x in jaxplan.trajectory.sample(state.plan, jnp.asarray([t]))[:3])
+    T = (float(state.plan.duration) - t) / ratio
+    A = np.array([[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 2, 0, 0, 0],
+                  [1, T, T**2, T**3, T**4, T**5], [0, 1, 2 * T, 3 * T**2, 4 * T**3, 5 * T**4],
+                  [0, 0, 2, 6 * T, 12 * T**2, 20 * T**3]], float)
+    ts = np.linspace(0.0, T, 17)
+    ok = True
+    for j in range(6):
+        c = np.linalg.solve(A, [q[j], qd[j], qdd[j], float(qg[j]), 0.0, 0.0])
+        pos = np.polyval(c[::-1], ts)
+        for k, lim in ((1, robot.qd_max), (2, robot.qdd_max), (3, robot.qddd_max)):
+            d = np.polyval(np.polyder(c[::-1], k), ts)
+            ok &= bool(np.all(np.abs(d) <= limit_scale * float(lim[j])))
+        ok &= bool(np.all((pos >= float(robot.q_min[j])) & (pos <= float(robot.q_max[j]))))
+    return ok
+
+
 def test_improving_fires_on_a_slow_optimised_plan_only(setup):
     """A plan 0.3 of the limit scale slow is improvable on a check frame; not between check frames,
     not on the initial plan (the nominal move, empty archive), not when another trigger fired,
     not with ``improve_ratio = inf``, and not when 1 / ratio of what is left is too short for
-    one quintic within the limits (ratio 50)."""
+    one quintic within the limits (ratio 50) -- where a numpy boundary-value solve says the same."""
     _, loop, _, initial, optimised = setup
     assert optimised.plan.duration > 1.5 * initial.plan.duration  # the premise: the plan is slow
     assert _check(loop, optimised, 0) and _check(loop, optimised, CONFIG.improve_period)
@@ -59,6 +80,14 @@ def test_improving_fires_on_a_slow_optimised_plan_only(setup):
     for ratio in (float("inf"), 50.0):
         other = realtime.make_loop(loop.robot, setup[0], dataclasses.replace(CONFIG, improve_ratio=ratio))
         assert not _check(other, optimised, 0)
+    ls, qg = float(CONFIG.replan.limit_scale), setup[0].q_goal
+    seen = set()
+    for ratio in (1.25, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 50.0):  # the plan is 8.3 s: fast enough up to ~5x
+        other = realtime.make_loop(loop.robot, setup[0], dataclasses.replace(CONFIG, improve_ratio=ratio))
+        want = _numpy_possible(loop.robot, optimised, qg, ratio, ls)
+        assert _check(other, optimised, 0) == want, ratio
+        seen.add(want)
+    assert seen == {True, False}  # the grid crosses the limit
 
 
 @pytest.fixture(scope="module")
