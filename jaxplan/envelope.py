@@ -24,8 +24,7 @@ import numpy as np
 
 from jaxplan import geometry
 from jaxplan._checks import as_float, check_last
-from jaxplan._precision import einsum
-from jaxplan.kinematics import fk
+from jaxplan.kinematics import frame_points
 from jaxplan.robot import NUM_JOINTS, Robot
 
 Array = jax.Array
@@ -101,12 +100,9 @@ def capsules_world(robot: Robot, q) -> tuple[Array, Array, Array]:
     Returns:
         a, b: ``(..., C, 3)`` capsule end points (m); radius: ``(C,)`` m.
     """
-    T = fk(robot, q)  # (..., 7, 4, 4)
-    frames = jnp.asarray(robot.capsule_frame, jnp.int32)
-    Tc = jnp.take(T, frames, axis=-3)  # (..., C, 4, 4)
-    R, p = Tc[..., :3, :3], Tc[..., :3, 3]
-    a = einsum("...ij,...j->...i", R, robot.capsule_a.astype(R.dtype)) + p
-    b = einsum("...ij,...j->...i", R, robot.capsule_b.astype(R.dtype)) + p
+    frames = tuple(robot.capsule_frame)
+    ends = frame_points(robot, q, frames + frames, jnp.concatenate([robot.capsule_a, robot.capsule_b]))
+    a, b = ends[..., :len(frames), :], ends[..., len(frames):, :]
     return a, b, robot.capsule_radius
 
 

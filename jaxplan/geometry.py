@@ -109,7 +109,14 @@ def safe_norm(x: Array, axis: int = -1) -> Array:
         (a subgradient), never NaN. Double ``where``: the square root only ever sees a
         positive argument. NaN in gives NaN out.
     """
-    sq = jnp.sum(x * x, axis=axis)
+    n = x.shape[axis]
+    if 0 < n <= 4:  # a few components: a plain sum (elementwise, fuses; a reduction would not)
+        parts = [jnp.take(x, k, axis=axis) for k in range(n)]
+        sq = parts[0] * parts[0]
+        for p in parts[1:]:
+            sq = sq + p * p
+    else:
+        sq = jnp.sum(x * x, axis=axis)
     ok = sq != 0  # NaN passes through as NaN
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, sq, 1.0)), 0.0)
 

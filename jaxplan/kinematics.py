@@ -90,6 +90,59 @@ def fk_positions(robot: Robot, q) -> Array:
     return jnp.stack([jnp.stack(p, axis=-1) for _, p in frames], axis=-2)
 
 
+def _frames_scan(robot: Robot, q: Array, num: int) -> Array:
+    """Frames 0..num as ``(num + 1, ..., 12)``: each frame's rotation (row-major), then its
+    position. A scan over the joints, so every frame is computed once and stored: written as one
+    expression, XLA's CPU fusion computes the chain again for every entry that uses it."""
+    batch = q.shape[:-1]
+    E0 = jnp.broadcast_to(jnp.asarray([1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0], q.dtype), batch + (12,))
+
+    # the joints' sines and cosines first (the loop body is then products and sums only, which
+    # XLA fuses into one loop per joint)
+    th = jnp.moveaxis(q + robot.theta_offset, -1, 0)  # (6, ...)
+    cos_q, sin_q = jnp.cos(th), jnp.sin(th)
+
+    def joint(E, x):
+        i, ct, st = x
+        ca, sa = jnp.cos(robot.dh_alpha[i]), jnp.sin(robot.dh_alpha[i])
+        a, d = robot.dh_a[i], robot.dh_d[i]
+        zero = jnp.zeros_like(ct)
+        A = [[ct, -st * ca, st * sa], [st, ct * ca, -ct * sa], [zero, sa + zero, ca + zero]]
+        t = [a * ct, a * st, d + zero]
+        R = [[E[..., 3 * r + c] for c in range(3)] for r in range(3)]
+        out = [R[r][0] * A[0][c] + R[r][1] * A[1][c] + R[r][2] * A[2][c] for r in range(3) for c in range(3)]
+        out += [R[r][0] * t[0] + R[r][1] * t[1] + R[r][2] * t[2] + E[..., 9 + r] for r in range(3)]
+        E = jnp.stack(out, axis=-1)
+        return E, E
+
+    _, Es = jax.lax.scan(joint, E0, (jnp.arange(num), cos_q[:num], sin_q[:num]))
+    return jnp.concatenate([E0[None], Es])
+
+
+def frame_points(robot: Robot, q, frames: tuple[int, ...], points) -> Array:
+    """Points rigid on FK frames, in the base frame: ``(..., P, 3)`` m.
+
+    Point ``k`` is ``points[k]`` (``(P, 3)``, m, possibly traced) in frame ``frames[k]`` (a
+    static tuple of frame indices 0..6 as in :func:`fk`). The same numbers as transforming by
+    :func:`fk`'s matrices, in fewer and cheaper ops: the frames come from a scan over the joints
+    (:func:`_frames_scan`), each point entry-wise from its frame, with no 4x4 matrices, no
+    gather and no small matrix products (the envelope's capsules are computed this way at every
+    clearance sample).
+    """
+    q = as_float(q, robot)
+    check_last(q, (NUM_JOINTS,), "q")
+    q = q.astype(jnp.result_type(q.dtype, robot.dtype))
+    num = max(frames, default=0) + 1
+    E = _frames_scan(robot, q, num - 1)  # (F, ..., 12)
+    pts = jnp.asarray(points).astype(q.dtype)
+    out = []
+    for k, f in enumerate(frames):
+        Ef = E[f]
+        out.append(jnp.stack([Ef[..., 3 * r] * pts[k, 0] + Ef[..., 3 * r + 1] * pts[k, 1]
+                              + Ef[..., 3 * r + 2] * pts[k, 2] + Ef[..., 9 + r] for r in range(3)], axis=-1))
+    return jnp.stack(out, axis=-2)
+
+
 def flange(robot: Robot, q) -> Array:
     """Flange pose ``(..., 4, 4)`` (frame 6 of :func:`fk`)."""
     return fk(robot, q)[..., NUM_FRAMES - 1, :, :]

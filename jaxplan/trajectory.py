@@ -340,13 +340,12 @@ def limit_violations(robot: Robot, q, qd, qdd, qddd, scale=1.0) -> LimitViolatio
     def rate(x, x_max):
         return jnp.maximum(jnp.abs(x) / (scale * x_max) - 1.0, 0.0)
 
-    worst = lambda x: jnp.max(x, initial=0.0)  # noqa: E731
-    return LimitViolations(
-        position=worst(pos),
-        velocity=worst(rate(qd, robot.qd_max)),
-        acceleration=worst(rate(qdd, robot.qdd_max)),
-        jerk=worst(rate(qddd, robot.qddd_max)),
-    )
+    kinds = (pos, rate(qd, robot.qd_max), rate(qdd, robot.qdd_max), rate(qddd, robot.qddd_max))
+    shape = jnp.broadcast_shapes(*(k.shape for k in kinds))
+    # one reduction for the four kinds (fewer, larger ops; the same maxima)
+    stacked = jnp.stack([jnp.broadcast_to(k, shape).reshape(-1) for k in kinds])
+    worst = jnp.max(stacked, axis=1, initial=0.0)
+    return LimitViolations(position=worst[0], velocity=worst[1], acceleration=worst[2], jerk=worst[3])
 
 
 def rest_to_rest_time(robot: Robot, dq, scale=1.0) -> Array:

@@ -39,6 +39,29 @@ def test_fk_matches_numpy_dh_product(robot):
     np.testing.assert_allclose(T, ref, atol=1e-9)
 
 
+def test_frame_points_match_the_numpy_dh_product(robot):
+    """kinematics.frame_points (the envelope's fast path: a scan over the joints, entry-wise
+    points) against points transformed by the numpy DH frames, every frame, batched and float32."""
+    q = _random_q(robot, 200, seed=3)
+    rng = np.random.default_rng(4)
+    frames = (0, 6, 2, 2, 5, 1, 3, 4)
+    pts = rng.normal(scale=0.2, size=(len(frames), 3))
+    got = np.asarray(kinematics.frame_points(robot, q.reshape(20, 10, 6), frames, pts)).reshape(200, -1, 3)
+    Ts = np.stack([dh_frames_numpy(*_numpy_dh(robot), qi) for qi in q])  # (200, 7, 4, 4)
+    ref = np.stack([Ts[:, f, :3, :3] @ pts[k] + Ts[:, f, :3, 3] for k, f in enumerate(frames)], axis=1)
+    np.testing.assert_allclose(got, ref, atol=1e-12)
+    r32 = jaxplan.irb120(dtype=jnp.float32)
+    got32 = kinematics.frame_points(r32, jnp.asarray(q, jnp.float32), frames, pts)
+    assert got32.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(got32), ref, atol=2e-6)
+    # gradients (the fallback's directions are taken through it) are finite and match fk's
+    g = jax.grad(lambda qq: jnp.sum(kinematics.frame_points(robot, qq, frames, pts) ** 2))(jnp.asarray(q[0]))
+    g_ref = jax.grad(lambda qq: jnp.sum(jnp.stack(
+        [kinematics.fk(robot, qq)[f, :3, :3] @ pts[k] + kinematics.fk(robot, qq)[f, :3, 3]
+         for k, f in enumerate(frames)]) ** 2))(jnp.asarray(q[0]))
+    np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=1e-10, atol=1e-12)
+
+
 def test_fk_matches_mujoco_body_positions(robot):
     """DH frame origins equal the URDF link origins of the generated MJCF, and frame 6 = tool0."""
     m = mujoco.MjModel.from_xml_string(dynamics.mjcf(robot))
