@@ -66,14 +66,20 @@ def _check(name: str, x, shape: tuple[int, ...]) -> None:
         )
 
 
+def _xyz(x: Array) -> list[Array]:
+    """The three components of ``x (..., 3)`` (``lax.index_in_dim``: the same slices as ``x[k]``,
+    much cheaper to trace under several vmaps)."""
+    return [lax.index_in_dim(x, k, axis=-1, keepdims=False) for k in range(3)]
+
+
 def _dot(x: Array, y: Array) -> Array:
-    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+    (x0, x1, x2), (y0, y1, y2) = _xyz(x), _xyz(y)
+    return x0 * y0 + x1 * y1 + x2 * y2
 
 
 def _cross(x: Array, y: Array) -> Array:
-    return jnp.stack(
-        [x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]]
-    )
+    (x0, x1, x2), (y0, y1, y2) = _xyz(x), _xyz(y)
+    return jnp.stack([x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0])
 
 
 def _tols(x: Array) -> tuple[float, float]:
@@ -111,7 +117,7 @@ def safe_norm(x: Array, axis: int = -1) -> Array:
     """
     n = x.shape[axis]
     if 0 < n <= 4:  # a few components: a plain sum (elementwise, fuses; a reduction would not)
-        parts = [jnp.take(x, k, axis=axis) for k in range(n)]
+        parts = [lax.index_in_dim(x, k, axis=axis, keepdims=False) for k in range(n)]
         sq = parts[0] * parts[0]
         for p in parts[1:]:
             sq = sq + p * p

@@ -103,19 +103,20 @@ def _frames_scan(robot: Robot, q: Array, num: int) -> Array:
     cos_q, sin_q = jnp.cos(th), jnp.sin(th)
 
     def joint(E, x):
-        i, ct, st = x
-        ca, sa = jnp.cos(robot.dh_alpha[i]), jnp.sin(robot.dh_alpha[i])
-        a, d = robot.dh_a[i], robot.dh_d[i]
+        ct, st, ca, sa, a, d = x
         zero = jnp.zeros_like(ct)
         A = [[ct, -st * ca, st * sa], [st, ct * ca, -ct * sa], [zero, sa + zero, ca + zero]]
         t = [a * ct, a * st, d + zero]
-        R = [[E[..., 3 * r + c] for c in range(3)] for r in range(3)]
+        e = jnp.unstack(E, axis=-1)  # one op to trace, not twelve indexings
+        R = [[e[3 * r + c] for c in range(3)] for r in range(3)]
         out = [R[r][0] * A[0][c] + R[r][1] * A[1][c] + R[r][2] * A[2][c] for r in range(3) for c in range(3)]
-        out += [R[r][0] * t[0] + R[r][1] * t[1] + R[r][2] * t[2] + E[..., 9 + r] for r in range(3)]
+        out += [R[r][0] * t[0] + R[r][1] * t[1] + R[r][2] * t[2] + e[9 + r] for r in range(3)]
         E = jnp.stack(out, axis=-1)
         return E, E
 
-    _, Es = jax.lax.scan(joint, E0, (jnp.arange(num), cos_q[:num], sin_q[:num]))
+    alpha = robot.dh_alpha[:num]
+    _, Es = jax.lax.scan(joint, E0, (cos_q[:num], sin_q[:num], jnp.cos(alpha), jnp.sin(alpha),
+                                     robot.dh_a[:num], robot.dh_d[:num]))
     return jnp.concatenate([E0[None], Es])
 
 
@@ -134,12 +135,13 @@ def frame_points(robot: Robot, q, frames: tuple[int, ...], points) -> Array:
     q = q.astype(jnp.result_type(q.dtype, robot.dtype))
     num = max(frames, default=0) + 1
     E = _frames_scan(robot, q, num - 1)  # (F, ..., 12)
-    pts = jnp.asarray(points).astype(q.dtype)
+    pts = [jnp.unstack(p) for p in jnp.unstack(jnp.asarray(points).astype(q.dtype))]
+    e = [jnp.unstack(Ef, axis=-1) for Ef in jnp.unstack(E)]  # (F, 12) arrays of the batch shape
     out = []
     for k, f in enumerate(frames):
-        Ef = E[f]
-        out.append(jnp.stack([Ef[..., 3 * r] * pts[k, 0] + Ef[..., 3 * r + 1] * pts[k, 1]
-                              + Ef[..., 3 * r + 2] * pts[k, 2] + Ef[..., 9 + r] for r in range(3)], axis=-1))
+        x, y, z = pts[k]
+        out.append(jnp.stack([e[f][3 * r] * x + e[f][3 * r + 1] * y + e[f][3 * r + 2] * z + e[f][9 + r]
+                              for r in range(3)], axis=-1))
     return jnp.stack(out, axis=-2)
 
 

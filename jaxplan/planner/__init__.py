@@ -42,6 +42,7 @@ from jaxplan.planner.evaluate import (
     evaluate_full,
     evaluate_plan,
     evaluate_problems,
+    fitness,
 )
 from jaxplan.planner.forecast import Forecast, make_forecast
 from jaxplan.planner.problem import (
@@ -63,7 +64,7 @@ __all__ = [
     "ReplanParams", "ReplanProblem", "bounds", "MIN_DURATION", "decode", "make_problem",
     "replace_params", "problem_axes", "stack_problems",
     "Violations", "Evaluation", "ESCAPE_FRACTIONS", "escape_shortfall", "clearance_at", "obstacle_clearances", "ssm_clearance", "evaluate_plan", "evaluate_full", "evaluate",
-    "evaluate_batch", "evaluate_problems",
+    "evaluate_batch", "evaluate_problems", "fitness",
     "LIFT_DIRECTION", "reference_plan", "straight_line_x",
     "choose", "Solution", "solve", "solve_jit",
 ]

@@ -45,7 +45,7 @@ Array = jax.Array
 ESCAPE_FRACTIONS = (0.0, 1.0 / 64.0, 1.0 / 32.0, 1.0 / 16.0)
 
 __all__ = ["Violations", "Evaluation", "ESCAPE_FRACTIONS", "clearance_at", "obstacle_clearances", "ssm_clearance",
-           "escape_shortfall", "evaluate_plan", "evaluate_full", "evaluate",
+           "escape_shortfall", "evaluate_plan", "evaluate_full", "evaluate", "fitness",
            "evaluate_batch", "evaluate_problems"]
 
 
@@ -292,6 +292,16 @@ def evaluate(problem: ReplanProblem, x) -> tuple[Array, Array]:
     """
     ev = evaluate_full(problem, x)
     return ev.F, ev.violation
+
+
+@jax.jit
+def fitness(x, problem: ReplanProblem) -> tuple[Array, Array]:
+    """:func:`evaluate` with the optimisers' argument order (``jaxplan.moo.Problem(fn=fitness,
+    data=problem)``), jitted on its own: JAX traces it once per problem structure and reuses
+    that trace at every call site (the swarm's first evaluation and every step's, each
+    vmapped), as it does for the MJX stages -- a re-plan used to trace the objective twice.
+    """
+    return evaluate(problem, x)
 
 
 evaluate_batch = jax.jit(jax.vmap(evaluate, in_axes=(None, 0)))

@@ -24,7 +24,7 @@ import numpy as np
 
 from jaxplan import moo
 from jaxplan import trajectory as tr
-from jaxplan.planner.evaluate import evaluate
+from jaxplan.planner.evaluate import evaluate, fitness
 from jaxplan.planner.problem import ReplanProblem, decode
 
 Array = jax.Array
@@ -80,10 +80,6 @@ class Solution(NamedTuple):
     archive: tuple[Array, Array, Array, Array]
 
 
-def _fitness(x, problem: ReplanProblem):
-    return evaluate(problem, x)
-
-
 def _check(optimizer, num_particles, archive_size, num_iterations, params, weights):
     """Host-side checks (before anything is traced); returns the optimiser module."""
     opt = moo.optimizer(optimizer)
@@ -130,7 +126,7 @@ def solve(key, problem: ReplanProblem, *, optimizer: str = "r2smmopso", num_part
             another optimiser or weights of the wrong shape (on the host, before tracing).
     """
     opt = _check(optimizer, num_particles, archive_size, num_iterations, params, weights)
-    mproblem = moo.Problem(fn=_fitness, lower=problem.lower, upper=problem.upper,
+    mproblem = moo.Problem(fn=fitness, lower=problem.lower, upper=problem.upper,
                            num_objectives=3, data=problem)
     params = opt.Params() if params is None else params
     state, _ = opt.run(key, mproblem, params, num_particles=num_particles,

@@ -222,7 +222,7 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
     (:func:`improving`) chooses among the feasible members ``improve_ratio`` times faster than
     what is left of the active plan at ``t`` (the same rule); with none the active plan stays."""
     cfg = loop.config
-    mproblem = moo.Problem(fn=_fitness, lower=problem.lower, upper=problem.upper, num_objectives=3,
+    mproblem = moo.Problem(fn=planner.fitness, lower=problem.lower, upper=problem.upper, num_objectives=3,
                            data=problem)
     remaining = state.plan.duration - (t - state.plan_t0)
     seeds = seed_candidates(problem, cfg.replan.limit_scale)
@@ -299,7 +299,3 @@ def _keep(loop: Loop, state: LoopState, num_vars: int, _) -> _Decision:
                      archive_valid=state.archive_valid, feasible=jnp.asarray(False),
                      x=jnp.zeros((num_vars,), dtype), F=jnp.full((3,), jnp.nan, dtype),
                      evaluations=jnp.asarray(0, jnp.int32), fallback=state.fallback, kept=jnp.asarray(False))
-
-
-def _fitness(x, problem):
-    return planner.evaluate(problem, x)
