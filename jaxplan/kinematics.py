@@ -129,7 +129,17 @@ def frame_points(robot: Robot, q, frames: tuple[int, ...], points) -> Array:
     (:func:`_frames_scan`), each point entry-wise from its frame, with no 4x4 matrices, no
     gather and no small matrix products (the envelope's capsules are computed this way at every
     clearance sample).
+
+    Raises:
+        ValueError: ``frames`` empty or not ints in 0..6, ``points`` not of shape
+            ``(len(frames), 3)``, or ``q`` without a last axis of 6.
     """
+    frames = tuple(frames)
+    if not frames or any(isinstance(f, bool) or not isinstance(f, int) or not 0 <= f < NUM_FRAMES for f in frames):
+        raise ValueError(f"frame_points: frames must be a non-empty tuple of ints in 0..{NUM_FRAMES - 1}, got {frames}")
+    if jnp.shape(points) != (len(frames), 3):
+        raise ValueError(f"frame_points: points must have shape ({len(frames)}, 3) (one per frame), "
+                         f"got {jnp.shape(points)}")
     q = as_float(q, robot)
     check_last(q, (NUM_JOINTS,), "q")
     q = q.astype(jnp.result_type(q.dtype, robot.dtype))

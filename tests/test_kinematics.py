@@ -60,6 +60,11 @@ def test_frame_points_match_the_numpy_dh_product(robot):
         [kinematics.fk(robot, qq)[f, :3, :3] @ pts[k] + kinematics.fk(robot, qq)[f, :3, 3]
          for k, f in enumerate(frames)]) ** 2))(jnp.asarray(q[0]))
     np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=1e-10, atol=1e-12)
+    for bad_frames, bad_pts, what in (((), np.zeros((0, 3)), "frames"), ((7,), pts[:1], "frames"),
+                                      ((1.0,), pts[:1], "frames"), ((0, 1), pts[:1], "points"),
+                                      ((0,), np.zeros((1, 2)), "points")):
+        with pytest.raises(ValueError, match=what):
+            kinematics.frame_points(robot, q[0], bad_frames, bad_pts)
 
 
 def test_fk_matches_mujoco_body_positions(robot):
