@@ -24,7 +24,7 @@ import numpy as np
 
 from jaxplan import moo
 from jaxplan import trajectory as tr
-from jaxplan.planner.evaluate import evaluate, fitness
+from jaxplan.planner.evaluate import fitness
 from jaxplan.planner.problem import ReplanProblem, decode
 
 Array = jax.Array
