@@ -1,5 +1,5 @@
 """The optimisers' fast index reductions and random row draw against the JAX functions they
-replace: ``jnp.argmin``, a stable ``jnp.argsort`` and ``jax.random.categorical`` (same indices,
+replace: ``jnp.argmin``, ``jnp.argmax``, a stable ``jnp.argsort`` and ``jax.random.categorical`` (same indices,
 ties and masks included), and the property that makes the draw exact: JAX's Gumbel map
 ``-log(-log u)`` is strictly increasing on every float32 value of ``u``."""
 
@@ -9,7 +9,7 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 
 from jaxplan import moo
-from jaxplan.moo.reductions import argmin_rows, descending_order
+from jaxplan.moo.reductions import argmax_last, argmin_rows, descending_order
 from jaxplan.moo.variation import random_member
 
 
@@ -23,6 +23,19 @@ def test_argmin_rows_is_jnp_argmin_with_ties_and_inf(seed):
     idx, m = jax.jit(argmin_rows)(jnp.asarray(X))
     np.testing.assert_array_equal(idx, np.argmin(X, axis=0))
     np.testing.assert_array_equal(m, X.min(axis=0))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10 ** 6))
+def test_argmax_last_is_jnp_argmax_with_ties_and_minus_inf(seed):
+    rng = np.random.default_rng(seed)
+    X = rng.integers(0, 4, (3, 6, 9)).astype(np.float32)  # many ties
+    X[rng.uniform(size=X.shape) < 0.3] = -np.inf
+    X[0, 0, :] = -np.inf  # a row with no finite entry: index 0, as jnp.argmax
+    got = jax.jit(argmax_last)(jnp.asarray(X))
+    assert got.dtype == jnp.int32
+    np.testing.assert_array_equal(got, np.argmax(X, axis=-1))
+    np.testing.assert_array_equal(argmax_last(jnp.asarray(X[1, 2])), np.argmax(X[1, 2]))  # eager, 1-D
 
 
 @settings(max_examples=25, deadline=None)

@@ -6,6 +6,7 @@ took most of the selection's time. These give the same indices as ``jnp.argmin``
 ``jnp.argsort`` (tested against them) from plain element-wise operations and reductions:
 
 * :func:`argmin_rows` - first row attaining the minimum of each column;
+* :func:`argmax_last` - first index attaining the maximum along the last axis;
 * :func:`descending_order` - the kept rows by descending score (stable), then the others;
 * :func:`ascending_ranks` - each kept row's position among the kept rows by ascending key.
 
@@ -20,7 +21,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax import lax
 
-__all__ = ["argmin_rows", "ascending_ranks", "descending_order"]
+__all__ = ["argmax_last", "argmin_rows", "ascending_ranks", "descending_order"]
 
 
 def _argmin_rows_vectorised(X):
@@ -41,6 +42,24 @@ def argmin_rows(X):
     minimum).
     """
     return lax.platform_dependent(X, cpu=_argmin_rows_vectorised, default=_argmin_rows_plain)
+
+
+def _argmax_last_vectorised(X):
+    m = jnp.max(X, axis=-1, keepdims=True)
+    idx = jnp.arange(X.shape[-1], dtype=jnp.int32)
+    return jnp.min(jnp.where(X == m, idx, X.shape[-1]), axis=-1).astype(jnp.int32)
+
+
+def argmax_last(X):
+    """``jnp.argmax(X, axis=-1)`` for NaN-free ``X (..., C)``, int32: the first index attaining
+    the maximum (0 where every entry is ``-inf``, as ``jnp.argmax``).
+
+    On the CPU a max and a min over the last axis (an R2SMMOPSO iteration's two random row
+    draws, :func:`jaxplan.moo.variation.random_member`, spent most of their time in the
+    variadic argmax reduce); elsewhere ``jnp.argmax``.
+    """
+    return lax.platform_dependent(
+        X, cpu=_argmax_last_vectorised, default=lambda x: jnp.argmax(x, axis=-1).astype(jnp.int32))
 
 
 def _sort_key(score, keep):

@@ -10,6 +10,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxplan.moo.reductions import argmax_last
+
 
 def sbx(key, P1, P2, eta_c, p_c):
     """Simulated binary crossover (Deb & Agrawal 1995), PlatEMO's variant.
@@ -111,7 +113,9 @@ def random_member(key, valid, shape):
     over valid rows of Gumbel noise ``-log(-log u)``, ``u ~ U(tiny, 1)`` of JAX's default float.
     On the CPU the Gumbel map is left out: it is strictly increasing on every value ``u`` can
     take (tested exhaustively in float32), so the argmax of ``u`` itself picks the same row
-    without the two logarithms, which were a third of an R2SMMOPSO iteration there. Elsewhere
+    without the two logarithms, which were a third of an R2SMMOPSO iteration there, and the
+    argmax is :func:`jaxplan.moo.reductions.argmax_last` (a max and a min: the variadic argmax
+    reduce had become the larger part of the draw). Elsewhere
     (a GPU, where the logarithms cost little) it is ``jax.random.categorical`` itself; the form
     is picked when the function is lowered (``lax.platform_dependent``).
 
@@ -124,7 +128,7 @@ def random_member(key, valid, shape):
 
     def argmax_uniform(key, valid):
         u = jax.random.uniform(key, (*shape, valid.shape[-1]), dt, minval=jnp.finfo(dt).tiny, maxval=1.0)
-        return jnp.argmax(jnp.where(valid, u, -jnp.inf), axis=-1).astype(jnp.int32)
+        return argmax_last(jnp.where(valid, u, -jnp.inf))
 
     def categorical(key, valid):
         return jax.random.categorical(key, jnp.where(valid, 0.0, -jnp.inf), shape=shape).astype(jnp.int32)
