@@ -264,6 +264,8 @@ CASES = [
     flags("resume/uf-comparison-out-is-a-file", _out_is_file("uf-comparison", _TINY)),
     _before_work("resume/bench-moo-zero-repeats", ["bench-moo", *_TINY, "--repeats", "0"], "--repeats",
                  out="moo.json"),
+    _before_work("resume/bench-moo-zero-rounds", ["bench-moo", *_TINY, "--rounds", "0"], "--rounds",
+                 out="moo.json"),
     _before_work("resume/bench-moo-negative-archive", ["bench-moo", *_TINY, "--archive-size", "-1"], "--archive-size",
                  out="moo.json"),
     _before_work("resume/bench-moo-budget-too-small", ["bench-moo", *_TINY, "--evaluations", "7"], "--evaluations",
