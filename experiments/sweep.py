@@ -105,25 +105,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim-rate", type=float, default=200.0, help="MuJoCo check rate (Hz)")
     p.add_argument("--float32", action="store_true", help="run the loop in float32 (default float64)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a loop setting (repeatable; numbers, hold_braking and fallback_retry true/false, choice_weights S1,S2,S3, evasion_steps 0,S1,...): one of " + ", ".join(SETTABLE)
+                   help="a loop setting (repeatable; numbers, hold_braking and fallback_retry true/false, choice_weights S1,S2,S3, evasion_steps 0,S1,..., via_rule parabola/min_jerk): one of " + ", ".join(SETTABLE)
                         + " (see jaxplan.realtime.Config; replan.* are planner.ReplanParams)")
 
 
-#: the numeric loop settings ``--set`` may change (realtime.Config's traced fields and improve_ratio)
+#: the loop settings ``--set`` may change (realtime.Config's traced fields, improve_ratio, evasion_steps, via_rule)
 SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap", "fallback_hysteresis",
             "fallback_velocity_decay", "fallback_closing_speed", "hold_braking", "fallback_retry", "choice_weights", "evasion_steps",
             "kf_gate", "improve_ratio", "replan.margin", "replan.k_sigma", "replan.limit_scale", "replan.self_margin",
-            "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol")
+            "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol", "via_rule")
 
 
 _BOOLEAN = ("hold_braking", "fallback_retry")  # the settings of SETTABLE that are bools (--set hold_braking=false)
+_NAMES = ("via_rule",)  # the settings of SETTABLE that are names, checked by Config (--set via_rule=min_jerk)
 
 #: the settings of SETTABLE that are comma-separated numbers, and what they must be
 _TUPLES = {"choice_weights": "three numbers S1,S2,S3",
            "evasion_steps": "comma-separated rad steps starting with 0 (e.g. 0,0.1,0.2,0.35)"}
 
 
-def settings(args) -> dict[str, float | bool]:
+def settings(args) -> dict[str, float | bool | str | tuple]:
     """``--set NAME=VALUE`` options as ``{name: value}`` (ValueError naming the bad one)."""
     out = {}
     for item in args.set:
@@ -134,17 +135,14 @@ def settings(args) -> dict[str, float | bool]:
             if value.lower() not in ("true", "false", "1", "0"):
                 raise ValueError(f"--set {name} must be true or false (or 1 / 0), got {value!r}")
             out[name] = value.lower() in ("true", "1")
-            continue
-        if name in _TUPLES:
+        elif name in _NAMES:
+            out[name] = value
+        else:
+            what = _TUPLES.get(name, "a number")
             try:
-                out[name] = tuple(float(v) for v in value.split(","))
+                out[name] = tuple(float(v) for v in value.split(",")) if name in _TUPLES else float(value)
             except ValueError:
-                raise ValueError(f"--set {name} must be {_TUPLES[name]}, got {value!r}") from None
-            continue
-        try:
-            out[name] = float(value)
-        except ValueError:
-            raise ValueError(f"--set {name} must be a number, got {value!r}") from None
+                raise ValueError(f"--set {name} must be {what}, got {value!r}") from None
     return out
 
 

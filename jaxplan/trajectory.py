@@ -29,12 +29,15 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+from jaxplan import min_jerk
 from jaxplan._checks import finite, floating_or_int, in_range
 from jaxplan.robot import Robot
 
 Array = jax.Array
 
 NUM_COEFFS = 6  # a0..a5 of eq. (9)
+#: the rules of :func:`through_vias` for the via velocities and accelerations
+VIA_RULES = ("parabola", "min_jerk")
 
 
 def quintic_coeffs(T, q0, qd0, qdd0, qf, qdf, qddf) -> Array:
@@ -208,35 +211,15 @@ def via_derivatives(q_prev, q_via, q_next, T_in, T_out) -> tuple[Array, Array]:
     return (T_out * s_in + T_in * s_out) / total, 2.0 * (s_out - s_in) / total
 
 
-def through_vias(q0, qd0, qdd0, vias, qg, durations, qdg=None, qddg=None) -> Plan:
-    """The plan from a (moving) start state through via configurations to the goal.
-
-    Via velocities and accelerations are those of the parabola through each via and its two
-    neighbouring knots (:func:`via_derivatives`; the first via's left neighbour is ``q0``, the last
-    via's right neighbour is ``qg``). The start state is imposed exactly, so a new plan joins an
-    executing one without a jump in position, velocity or acceleration; by default the plan ends
-    at rest at the goal (``qdg = qddg = 0``).
-
-    Args:
-        q0, qd0, qdd0: ``(J,)`` start state (rad, rad/s, rad/s^2).
-        vias: ``(K-1, J)`` via configurations (rad); K-1 may be 0.
-        qg: ``(J,)`` goal configuration (rad).
-        durations: ``(K,)`` segment durations (s), > 0.
-        qdg, qddg: ``(J,)`` goal velocity and acceleration; default zero (at rest).
-
-    Returns:
-        The :class:`Plan` with K segments.
-
-    Raises:
-        ValueError: naming the argument, for shapes that do not fit (checked always: shapes are
-            static, so also under jit) or, where the values are concrete, durations that are not
-            finite and > 0.
-    """
+def _check_through_vias(q0, states, vias, durations, rule):
+    """through_vias's argument checks (ValueError naming the argument); ``vias`` as ``(K-1, J)``."""
+    if rule not in VIA_RULES:
+        raise ValueError(f"through_vias: rule must be one of {', '.join(VIA_RULES)}, got {rule!r}")
     if jnp.ndim(q0) != 1:
         raise ValueError(f"through_vias: q0 must have shape (J,), got shape {tuple(jnp.shape(q0))}")
     J = jnp.shape(q0)[0]
     _check_state("through_vias: q0", q0, J)
-    for name, v in (("qd0", qd0), ("qdd0", qdd0), ("qg", qg), ("qdg", qdg), ("qddg", qddg)):
+    for name, v in states:
         if v is not None:
             _check_state(f"through_vias: {name}", v, J)
     _real("through_vias: vias", vias)
@@ -246,6 +229,38 @@ def through_vias(q0, qd0, qdd0, vias, qg, durations, qdg=None, qddg=None) -> Pla
         raise ValueError(f"through_vias: vias must have shape (K-1, {J}) (one row of J = len(q0) "
                          f"joints per via), got shape {tuple(jnp.shape(vias))}")
     _check_durations("through_vias: durations", durations, jnp.shape(vias)[0] + 1)
+    return vias
+
+
+def through_vias(q0, qd0, qdd0, vias, qg, durations, qdg=None, qddg=None, rule: str = "parabola") -> Plan:
+    """The plan from a (moving) start state through via configurations to the goal.
+
+    Via velocities and accelerations by ``rule`` (static): ``"parabola"`` (default), those of
+    the parabola through each via and its two neighbouring knots (:func:`via_derivatives`; the
+    first via's left neighbour is ``q0``, the last via's right neighbour is ``qg``);
+    ``"min_jerk"``, those of least integrated squared jerk over the whole plan
+    (:func:`jaxplan.min_jerk.via_derivatives`: vias on one quintic give back that quintic). The
+    start state is imposed exactly, so a new plan joins an executing one without a jump in
+    position, velocity or acceleration; by default the plan ends at rest (``qdg = qddg = 0``).
+
+    Args:
+        q0, qd0, qdd0: ``(J,)`` start state (rad, rad/s, rad/s^2).
+        vias: ``(K-1, J)`` via configurations (rad); K-1 may be 0.
+        qg: ``(J,)`` goal configuration (rad).
+        durations: ``(K,)`` segment durations (s), > 0.
+        qdg, qddg: ``(J,)`` goal velocity and acceleration; default zero (at rest).
+        rule: ``"parabola"`` or ``"min_jerk"`` (:data:`VIA_RULES`).
+
+    Returns:
+        The :class:`Plan` with K segments.
+
+    Raises:
+        ValueError: naming the argument, for shapes that do not fit (checked always: shapes are
+            static, so also under jit) or, where the values are concrete, durations that are not
+            finite and > 0; a ``rule`` not in :data:`VIA_RULES`.
+    """
+    vias = _check_through_vias(q0, (("qd0", qd0), ("qdd0", qdd0), ("qg", qg), ("qdg", qdg), ("qddg", qddg)),
+                               vias, durations, rule)
     q0, qg = jnp.asarray(q0), jnp.asarray(qg)
     dtype = jnp.result_type(q0, qg, vias, durations)
     q0, qg = q0.astype(dtype), qg.astype(dtype)
@@ -256,7 +271,9 @@ def through_vias(q0, qd0, qdd0, vias, qg, durations, qdg=None, qddg=None) -> Pla
     qdg = zero if qdg is None else jnp.asarray(qdg, dtype)
     qddg = zero if qddg is None else jnp.asarray(qddg, dtype)
     q = jnp.concatenate([q0[None], vias, qg[None]], axis=0)
-    if vias.shape[0] > 0:
+    if rule == "min_jerk":  # (empty for K = 1)
+        qd_v, qdd_v = min_jerk.via_derivatives(q, qd0, qdd0, qdg, qddg, durations)
+    elif vias.shape[0] > 0:
         qd_v, qdd_v = via_derivatives(q[:-2], q[1:-1], q[2:], durations[:-1], durations[1:])
     else:
         qd_v = qdd_v = vias

@@ -224,6 +224,8 @@ CASES += [
             "--set evasion_steps", "comma-separated rad steps"),
     _in_tmp("cli/sweep-set-evasion-steps-no-zero", [*SWEEP, "--set", "evasion_steps=0.1,0.2"],
             "Config.evasion_steps", "starting with 0.0"),
+    _in_tmp("cli/sweep-set-via-rule-unknown", [*SWEEP, "--set", "via_rule=cubic"], "Config.via_rule",
+            "'parabola', 'min_jerk'"),
     _in_tmp("cli/sweep-set-out-of-range", [*SWEEP, "--set", "replan.limit_scale=1.5"],
             "Config.replan.limit_scale", "<= 1.0"),
     _in_tmp("cli/sweep-set-fallback-closing-speed-negative", [*SWEEP, "--set", "fallback_closing_speed=-1e-5"],

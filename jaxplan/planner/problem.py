@@ -135,6 +135,9 @@ class ReplanProblem:
         num_nodes: Gauss-Legendre inverse-dynamics nodes per segment for S2 (static).
         num_fine: uniform sub-intervals per segment for |power| and the joint limits (static).
         per_joint: S2 as sum_j |tau_j qd_j| instead of |tau . qd| (static).
+        via_rule: how :func:`decode` sets the via velocities and accelerations (static;
+            :data:`jaxplan.trajectory.VIA_RULES`): ``"parabola"`` (default) or ``"min_jerk"``
+            (least integrated squared jerk, :mod:`jaxplan.min_jerk`).
     """
 
     robot: Robot
@@ -153,6 +156,7 @@ class ReplanProblem:
     num_nodes: int = static_field(objectives.DEFAULT_ENERGY_NODES)
     num_fine: int = static_field(32)
     per_joint: bool = static_field(False)
+    via_rule: str = static_field("parabola")
 
     @property
     def num_vars(self) -> int:
@@ -197,7 +201,8 @@ def decode(problem: ReplanProblem, x) -> tr.Plan:
     K = problem.num_segments
     vias = x[: NUM_JOINTS * (K - 1)].reshape(K - 1, NUM_JOINTS)
     durations = jnp.maximum(x[NUM_JOINTS * (K - 1):], MIN_DURATION)  # only if lower < t_min
-    return tr.through_vias(problem.q0, problem.qd0, problem.qdd0, vias, problem.qg, durations)
+    return tr.through_vias(problem.q0, problem.qd0, problem.qdd0, vias, problem.qg, durations,
+                           rule=problem.via_rule)
 
 
 # --- host side: building problems ---------------------------------------------------------------
@@ -233,7 +238,7 @@ def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, qddd0=None, forec
                  num_segments: int = 3, t_min: float = 0.1, t_max: float | None = None,
                  via_pad: float = 0.0, num_samples: int = 8,
                  num_nodes: int = objectives.DEFAULT_ENERGY_NODES, num_fine: int = 32,
-                 per_joint: bool = False) -> ReplanProblem:
+                 per_joint: bool = False, via_rule: str = "parabola") -> ReplanProblem:
     """A :class:`ReplanProblem` from host-side values.
 
     Bounds of the decision vector: each via in ``[q_min + via_pad, q_max - via_pad]`` (Table 1),
@@ -252,8 +257,8 @@ def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, qddd0=None, forec
         num_segments: K >= 1.
         t_min, t_max: duration bounds (s), ``0 < t_min < t_max``, finite.
         via_pad: margin inside the joint ranges for the vias (rad), finite, >= 0.
-        num_samples, num_nodes, num_fine, per_joint: see :class:`ReplanProblem` (ints >= 1, a
-            bool).
+        num_samples, num_nodes, num_fine, per_joint, via_rule: see :class:`ReplanProblem`
+            (ints >= 1, a bool, one of :data:`jaxplan.trajectory.VIA_RULES`).
 
     Raises:
         ValueError: naming the argument that is malformed: a state that is not a finite real
@@ -271,6 +276,8 @@ def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, qddd0=None, forec
                                                   ("num_nodes", num_nodes), ("num_fine", num_fine))}
     if not isinstance(per_joint, (bool, np.bool_)):
         raise bad_value("per_joint", per_joint, "a bool")
+    if via_rule not in tr.VIA_RULES:
+        raise bad_value("via_rule", via_rule, "one of " + ", ".join(map(repr, tr.VIA_RULES)))
     K = counts["num_segments"]
     lower, upper = _box(robot, q0, qg, K, t_min, t_max, via_pad)
     forecast, static = _obstacles(forecast, static, dtype)
@@ -282,7 +289,7 @@ def make_problem(robot: Robot, q0, qg, *, qd0=None, qdd0=None, qddd0=None, forec
         robot=robot, q0=q0, qd0=qd0, qdd0=qdd0, qddd0=qddd0, qg=qg, forecast=forecast, static=static,
         params=params, lower=jnp.asarray(lower, dtype), upper=jnp.asarray(upper, dtype),
         num_segments=K, num_samples=counts["num_samples"], num_nodes=counts["num_nodes"],
-        num_fine=counts["num_fine"], per_joint=bool(per_joint),
+        num_fine=counts["num_fine"], per_joint=bool(per_joint), via_rule=via_rule,
     )
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import jax
 
 from jaxplan import moo, planner
+from jaxplan.trajectory import VIA_RULES
 from jaxplan.prediction.kalman import GATE_CHI2, RESTART_AFTER
 from jaxplan._checks import bad_value, floating_or_int, in_range, positive_int
 from jaxplan._pytree import static_field
@@ -129,6 +130,11 @@ class Config:
             it, otherwise ran to its end after the obstacle had gone.
         improve_period: frames between two checks for an improving re-plan (static int >= 1,
             default 15: twice a second at 30 Hz).
+        via_rule: how a plan's via velocities and accelerations follow from its vias and
+            durations (static; :data:`jaxplan.trajectory.VIA_RULES`): ``"parabola"`` (default,
+            the paper's rule), or ``"min_jerk"``, the quintic spline of least integrated squared
+            jerk (:mod:`jaxplan.min_jerk`), under which vias on one quintic give back that
+            quintic, so the improving re-plan's seeds decode to the faster move it checked.
         meas_std: the KF model's own measurement std (m), used only for a frame that brings no
             covariance; the loop's inputs always carry the camera's depth-dependent ``R``
             (:func:`jaxplan.prediction.camera.measurement_covs`), so the loop does not read it.
@@ -142,7 +148,7 @@ class Config:
             (0 would make the filter trust its model and never re-plan); ``trigger_margin``,
             ``velocity_decay``, ``accel_decay`` or ``sigma_cap`` not finite and >= 0 (a NaN
             trigger margin switches avoidance off); ``improve_ratio`` not a number >= 1 (or
-            inf); ``opt`` not None or the optimiser's
+            inf); a ``via_rule`` not in :data:`jaxplan.trajectory.VIA_RULES`; ``opt`` not None or the optimiser's
             ``Params``. The traced fields are checked only where concrete (a study may vmap
             over them).
     """
@@ -181,6 +187,7 @@ class Config:
     replan_latency_frames: int = static_field(1)
     improve_ratio: float = static_field(1.25)
     improve_period: int = static_field(15)
+    via_rule: str = static_field("parabola")
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
@@ -208,6 +215,8 @@ class Config:
             raise bad_value("Config.improve_ratio", r, "a real number >= 1 (static; inf: no re-plans to arrive sooner)")
         if not isinstance(self.warm_start, (bool, np.bool_)):
             raise bad_value("Config.warm_start", self.warm_start, "a bool")
+        if self.via_rule not in VIA_RULES:
+            raise bad_value("Config.via_rule", self.via_rule, "one of " + ", ".join(map(repr, VIA_RULES)))
         self._check_traced()
 
     def _check_traced(self):

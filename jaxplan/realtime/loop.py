@@ -313,7 +313,7 @@ def template_problem(robot: Robot, scenario: Scenario, config: Config) -> planne
     return planner.make_problem(
         robot, np.asarray(scenario.q_start), np.asarray(scenario.q_goal), forecast=fc,
         params=config.replan, num_segments=config.num_segments, num_samples=config.num_samples,
-        t_min=config.t_min, t_max=config.t_max)
+        t_min=config.t_min, t_max=config.t_max, via_rule=config.via_rule)
 
 
 def _check_args(scenario: Scenario, config: Config) -> None:

@@ -55,7 +55,7 @@ def initial_plan(robot: Robot, scenario, config) -> tr.Plan:
     # split through vias, the move peaks higher than one quintic (its jerk at t = 0 above all):
     # time-scale it until dense samples are within limit_scale of Table 2 (at rest at both ends,
     # a uniform scale lambda divides velocity, acceleration and jerk by lambda, lambda^2, lambda^3)
-    _, states = tr.sample_normalised(tr.through_vias(qs, z, z, vias, qg, durations), jnp.linspace(0.0, 1.0, 65))
+    _, states = tr.sample_normalised(tr.through_vias(qs, z, z, vias, qg, durations, rule=config.via_rule), jnp.linspace(0.0, 1.0, 65))
     lim = tr.limit_violations(robot, *states, scale=config.replan.limit_scale)
     lam = jnp.maximum(jnp.maximum(1.0, 1.0 + lim.velocity),
                       jnp.maximum(jnp.sqrt(1.0 + lim.acceleration), jnp.cbrt(1.0 + lim.jerk)))
@@ -64,7 +64,7 @@ def initial_plan(robot: Robot, scenario, config) -> tr.Plan:
     jj = config.replan.jerk_jump
     start_jump = jnp.max(jnp.abs(states[3][0, 0]) / robot.qddd_max)
     lam = jnp.maximum(lam, jnp.cbrt(jnp.where(jj > 0, start_jump / jnp.where(jj > 0, jj, 1.0), 0.0)))
-    return tr.through_vias(qs, z, z, vias, qg, durations * lam)
+    return tr.through_vias(qs, z, z, vias, qg, durations * lam, rule=config.via_rule)
 
 
 def stop_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, offset=None,
