@@ -126,3 +126,19 @@ def test_decode_follows_the_problem_rule():
     want = tr.through_vias(q0, np.zeros(6), np.zeros(6), x[:12].reshape(2, 6), qg, x[12:], rule="min_jerk")
     assert np.allclose(plans["min_jerk"].coeffs, want.coeffs)
     assert not np.allclose(plans["min_jerk"].coeffs, plans["parabola"].coeffs)
+
+
+def test_loop_config_carries_the_rule():
+    """Config.via_rule reaches the loop's problems and its initial plan, which stays within the
+    limits it was scaled to under either rule."""
+    from jaxplan import realtime, scenarios
+    robot = jaxplan.irb120()
+    scenario = scenarios.paper_task(robot=robot)
+    for rule in tr.VIA_RULES:
+        config = realtime.Config(via_rule=rule)
+        assert realtime.template_problem(robot, scenario, config).via_rule == rule
+        plan = realtime.initial_plan(robot, scenario, config)
+        t = jnp.linspace(0.0, float(plan.duration), 301)
+        lim = tr.limit_violations(robot, *tr.sample(plan, t), scale=config.replan.limit_scale)
+        assert max(float(lim.velocity), float(lim.acceleration), float(lim.jerk)) <= 1e-6, rule
+        assert np.allclose(tr.sample(plan, t[-1:])[0][0], scenario.q_goal, atol=1e-9)
