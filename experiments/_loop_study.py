@@ -17,7 +17,7 @@ import numpy as np
 
 from experiments import _args
 from experiments._args import at_least
-from jaxplan import metrics, provenance, realtime, scenarios, sim
+from jaxplan import metrics, provenance, realtime, scenarios, sim, trajectory
 
 
 def add_loop_arguments(p: argparse.ArgumentParser, *, seeds: int = 20) -> None:
@@ -35,6 +35,9 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, seeds: int = 20) -> None:
     p.add_argument("--sim-rate", type=float, default=1000.0, help="MuJoCo check rate (Hz)")
     p.add_argument("--latency-frames", type=int, default=1,
                    help="a re-plan's latency budget in camera frames (Config.replan_latency_frames; default 1)")
+    p.add_argument("--via-rule", default="parabola",
+                   help="how plans pass their vias (Config.via_rule): " + " or ".join(trajectory.VIA_RULES)
+                        + " (default parabola)")
 
 
 def check_loop_arguments(args) -> None:
@@ -45,7 +48,8 @@ def check_loop_arguments(args) -> None:
             --archive, --iterations, --segments, --samples integers >= 1; --seed0 and
             --latency-frames >= 0;
             --frames and --horizon-points >= 2; --horizon (s) and --sim-rate (Hz) finite and
-            > 0, the MuJoCo check at least at the camera's 30 Hz.
+            > 0, the MuJoCo check at least at the camera's 30 Hz; --via-rule one of
+            ``jaxplan.trajectory.VIA_RULES``.
     """
     for option in ("--seeds", "--particles", "--archive", "--iterations", "--segments", "--samples"):
         _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
@@ -55,6 +59,8 @@ def check_loop_arguments(args) -> None:
     at_least("--horizon-points", args.horizon_points, 2)
     _args.positive_float("--horizon", args.horizon, "s")
     _args.float_in("--sim-rate", args.sim_rate, 30.0, math.inf, "Hz")
+    if args.via_rule not in trajectory.VIA_RULES:
+        raise ValueError(f"--via-rule must be one of {', '.join(trajectory.VIA_RULES)}, got {args.via_rule!r}")
 
 
 def loop_config(args, *, optimizer: str = "r2smmopso", prediction: str = "kf") -> realtime.Config:
@@ -69,7 +75,7 @@ def loop_config(args, *, optimizer: str = "r2smmopso", prediction: str = "kf") -
         horizon=args.horizon, horizon_points=args.horizon_points, num_particles=args.particles,
         archive_size=args.archive, num_iterations=args.iterations, num_segments=args.segments,
         num_samples=args.samples, t_min=0.15, warm_start=True,
-        replan_latency_frames=args.latency_frames)  # margins, noise, decays: Config's defaults
+        replan_latency_frames=args.latency_frames, via_rule=args.via_rule)  # margins, noise, decays: Config's defaults
 
 
 def enable_compile_cache() -> None:

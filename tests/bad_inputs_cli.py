@@ -72,6 +72,7 @@ CASES = [
     _in_tmp("cli/table3-frames-1", ["table3", *LOOP, "--frames", "1"], "--frames", ">= 2"),
     _in_tmp("cli/table3-particles-0", ["table3", *LOOP, "--particles", "0"], "--particles", ">= 1"),
     _in_tmp("cli/table3-horizon-0", ["table3", *LOOP, "--horizon", "0"], "--horizon", "> 0"),
+    _in_tmp("cli/table3-via-rule-unknown", ["table3", *LOOP, "--via-rule", "spline"], "--via-rule", "parabola, min_jerk"),
     _in_tmp("cli/table3-horizon-points-1", ["table3", *LOOP, "--horizon-points", "1"], "--horizon-points", ">= 2"),
     _in_tmp("cli/table3-md-is-a-folder", ["table3", "--out", "TMP/out", "--md", "TMP/md"], "--md",
             "existing folder", folders=("md",)),
