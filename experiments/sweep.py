@@ -105,18 +105,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim-rate", type=float, default=200.0, help="MuJoCo check rate (Hz)")
     p.add_argument("--float32", action="store_true", help="run the loop in float32 (default float64)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a loop setting (repeatable; numbers, hold_braking and fallback_retry true/false, choice_weights S1,S2,S3, evasion_steps 0,S1,..., via_rule parabola/min_jerk): one of " + ", ".join(SETTABLE)
+                   help="a loop setting (repeatable; numbers, hold_braking, fallback_retry and fallback_brake true/false, choice_weights S1,S2,S3, evasion_steps 0,S1,..., via_rule parabola/min_jerk): one of " + ", ".join(SETTABLE)
                         + " (see jaxplan.realtime.Config; replan.* are planner.ReplanParams)")
 
 
-#: the loop settings ``--set`` may change (realtime.Config's traced fields, improve_ratio, evasion_steps, via_rule)
+#: the loop settings ``--set`` may change (realtime.Config's traced fields, improve_ratio, evasion_steps, via_rule, fallback_brake)
 SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap", "fallback_hysteresis",
             "fallback_velocity_decay", "fallback_closing_speed", "hold_braking", "fallback_retry", "choice_weights", "evasion_steps",
             "kf_gate", "improve_ratio", "replan.margin", "replan.k_sigma", "replan.limit_scale", "replan.self_margin",
-            "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol", "via_rule")
+            "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol", "via_rule", "fallback_brake")
 
 
-_BOOLEAN = ("hold_braking", "fallback_retry")  # the settings of SETTABLE that are bools (--set hold_braking=false)
+_BOOLEAN = ("hold_braking", "fallback_retry", "fallback_brake")  # the settings of SETTABLE that are bools (--set hold_braking=false)
 _NAMES = ("via_rule",)  # the settings of SETTABLE that are names, checked by Config (--set via_rule=min_jerk)
 
 #: the settings of SETTABLE that are comma-separated numbers, and what they must be

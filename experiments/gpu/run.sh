@@ -5,7 +5,7 @@
 # UF studies' pymoo do not fit one carry together). Writes into $OUT. Usage: experiments/gpu/run.sh PART...
 # PART: replan (bench-replan), realtime (bench-realtime: vmap vs compact at large batches; realtime512 and
 # realtime4096 the same split into calls that each write their JSON),
-# sweep (a compact sweep of seed 5000, float32: $SWEEP_N scenarios, default 1,024, in chunks of
+# sweep (a compact sweep of seed $SWEEP_SEED, default 5000, float32: $SWEEP_N scenarios, default 1,024, in chunks of
 # $SWEEP_CHUNK, default 1,024, under $RES/$SWEEP_DIR, default sweep_gpu, so that a later call resumes it;
 # $SWEEP_SET: more options, e.g. "--set improve_ratio=inf"), readings (readings --full, two readings);
 # the UF studies at the CEC 2009 budget (issue #14): uftest (the torch UF port against pygmo's
@@ -35,7 +35,7 @@ for part in "$@"; do
               --modes compact --frames 90 --repeats 1 --out "$OUT/realtime_gpu_b4096_compact.json" ;;
     realtime) timeout $(t 300) python3 -m jaxplan.cli bench-realtime --float32 --scenarios random --batches 512,4096 \
               --modes vmap,compact --frames 90 --repeats 1 --out "$OUT/realtime_gpu.json" ;;
-    sweep) timeout $(t 560) python3 -m jaxplan.cli sweep --float32 --scenarios ${SWEEP_N:-1024} --seed 5000 \
+    sweep) timeout $(t 560) python3 -m jaxplan.cli sweep --float32 --scenarios ${SWEEP_N:-1024} --seed ${SWEEP_SEED:-5000} \
               --chunk ${SWEEP_CHUNK:-1024} --batch-mode compact --workers 16 --sim-rate 200 ${SWEEP_SET:-} \
               --out "$RES/${SWEEP_DIR:-sweep_gpu}" ;;
     readings) timeout $(t 330) python3 -m jaxplan.cli readings --full --readings default,inverse_w --out "$OUT/readings" ;;

@@ -44,7 +44,7 @@ runner of each mode, on one device or sharded over several (``num_devices``). Pe
 Public names (a contract): make_loop, Loop, LoopState, FrameInputs; run, run_batch, run_timed,
 batch_fn, BATCH_MODES, problem_at; (added) MESH_AXIS, compact_step, bucket_size, BUCKET_FRACTION,
 Prepared; Config, PREDICTIONS, OPTIMIZERS (an alias of
-``jaxplan.moo.OPTIMIZERS``); Frame, Trace; choose, stop_plan, fallback_plan, fallback_choice, fallback_score, seed_candidates,
+``jaxplan.moo.OPTIMIZERS``); Frame, Trace; choose, stop_plan, plain_stop, fallback_plan, fallback_choice, fallback_score, seed_candidates,
 SEED_DIRECTIONS, forecast_clearance, initial_plan, template_problem, improving (``choose`` is
 :func:`jaxplan.planner.choose`, re-exported).
 """
@@ -59,6 +59,7 @@ from jaxplan.realtime.policy import (
     fallback_score,
     forecast_clearance,
     initial_plan,
+    plain_stop,
     seed_candidates,
     stop_plan,
 )
@@ -72,6 +73,6 @@ __all__ = [
     "run", "run_batch", "run_timed", "batch_fn", "BATCH_MODES", "MESH_AXIS", "problem_at",
     "compact_step", "bucket_size", "BUCKET_FRACTION", "Prepared",
     "Config", "PREDICTIONS", "OPTIMIZERS", "Frame", "Trace",
-    "choose", "stop_plan", "fallback_plan", "fallback_choice", "fallback_score", "seed_candidates", "SEED_DIRECTIONS", "forecast_clearance",
+    "choose", "stop_plan", "plain_stop", "fallback_plan", "fallback_choice", "fallback_score", "seed_candidates", "SEED_DIRECTIONS", "forecast_clearance",
     "initial_plan", "template_problem", "improving",
 ]

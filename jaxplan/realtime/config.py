@@ -46,7 +46,7 @@ class Config:
     """Settings of the loop. Traced (sweepable without a new compile): ``replan``,
     ``trigger_margin``, ``jerk_std``, ``velocity_decay``, ``accel_decay``, ``sigma_cap``,
     ``fallback_hysteresis``, ``fallback_velocity_decay``, ``hold_braking``, ``fallback_retry``,
-    ``choice_weights``, ``opt``.
+    ``fallback_brake``, ``choice_weights``, ``opt``.
     Static: everything that sets a shape or picks code, and the model constants ``meas_std``,
     ``t_max`` and ``fallback_closing_speed``.
 
@@ -135,6 +135,12 @@ class Config:
             the paper's rule), or ``"min_jerk"``, the quintic spline of least integrated squared
             jerk (:mod:`jaxplan.min_jerk`), under which vias on one quintic give back that
             quintic, so the improving re-plan's seeds decode to the faster move it checked.
+        fallback_brake: the fallback may brake (traced bool, default False; needs
+            ``num_segments >= 3``): the jerk-limited brake of :func:`jaxplan.brake.brake_plan`
+            (three phases of constant jerk using Table 2's acceleration and jerk, times
+            ``replan.limit_scale``; up to 1.9 times shorter than the quintic stop) is one more
+            candidate of :func:`jaxplan.realtime.fallback_choice`, and an unsafe frame's plain stop
+            (:func:`jaxplan.realtime.plain_stop`) brakes where that stops sooner.
         meas_std: the KF model's own measurement std (m), used only for a frame that brings no
             covariance; the loop's inputs always carry the camera's depth-dependent ``R``
             (:func:`jaxplan.prediction.camera.measurement_covs`), so the loop does not read it.
@@ -148,8 +154,9 @@ class Config:
             (0 would make the filter trust its model and never re-plan); ``trigger_margin``,
             ``velocity_decay``, ``accel_decay`` or ``sigma_cap`` not finite and >= 0 (a NaN
             trigger margin switches avoidance off); ``improve_ratio`` not a number >= 1 (or
-            inf); a ``via_rule`` not in :data:`jaxplan.trajectory.VIA_RULES`; ``opt`` not None or the optimiser's
-            ``Params``. The traced fields are checked only where concrete (a study may vmap
+            inf); a ``via_rule`` not in :data:`jaxplan.trajectory.VIA_RULES`; ``hold_braking``,
+            ``fallback_retry`` or ``fallback_brake`` not a bool (``fallback_brake`` True needs
+            ``num_segments >= 3``); ``opt`` not None or the optimiser's ``Params``. The traced fields are checked only where concrete (a study may vmap
             over them).
     """
 
@@ -188,6 +195,7 @@ class Config:
     improve_ratio: float = static_field(1.25)
     improve_period: int = static_field(15)
     via_rule: str = static_field("parabola")
+    fallback_brake: Any = False
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
@@ -231,10 +239,13 @@ class Config:
             if _host_value(v):
                 floating_or_int(f"Config.{name}", v)
                 in_range(f"Config.{name}", v, 0.0, lo_open=lo_open, unit=unit)
-        for name in ("hold_braking", "fallback_retry"):
+        for name in ("hold_braking", "fallback_retry", "fallback_brake"):
             v = getattr(self, name)
             if _host_value(v) and (isinstance(v, str) or np.asarray(v).dtype != np.bool_):
                 raise bad_value(f"Config.{name}", v, "a bool (traced: a study may vmap over it)")
+        if _host_value(self.fallback_brake) and bool(np.asarray(self.fallback_brake)) and self.num_segments < 3:
+            raise bad_value("Config.fallback_brake", self.fallback_brake,
+                            f"False with num_segments = {self.num_segments} (the brake has three phases: num_segments >= 3)")
         w = self.choice_weights
         if isinstance(w, (tuple, list)) and all(_host_value(v) for v in w) or _host_value(w):
             arr = np.asarray(w, dtype=float) if not isinstance(w, str) else None

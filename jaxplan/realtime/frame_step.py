@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from jaxplan import envelope, moo, planner
 from jaxplan import trajectory as tr
 from jaxplan.prediction import kalman
-from jaxplan.realtime.policy import fallback_choice, fallback_score, seed_candidates, stop_plan
+from jaxplan.realtime.policy import fallback_choice, fallback_score, plain_stop, seed_candidates
 
 if TYPE_CHECKING:  # annotations only (loop imports this module)
     from jaxplan.realtime.loop import FrameInputs, Loop, LoopState
@@ -244,7 +244,7 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
     new_plan = planner.decode(problem, x)
     closing = cfg.fallback_closing_speed  # static: a Python number, as the constant it replaced
     stop, _, stop_score = fallback_choice(fb_problem, cfg.num_segments, cfg.replan.limit_scale,
-                                          steps=cfg.evasion_steps, closing_speed=closing)
+                                          steps=cfg.evasion_steps, closing_speed=closing, brake=cfg.fallback_brake)
     # a fallback in progress is kept unless a new candidate beats what is left of it by the
     # hysteresis factor: replaced every frame, a stop never gets past its first frame
     old_score, _ = fallback_score(fb_problem, state.plan, offset=t - state.plan_t0, closing_speed=closing)
@@ -281,11 +281,11 @@ def _sooner_rows(problem: planner.ReplanProblem, T) -> Array:
 
 def _unsafe_stop(loop: Loop, state: LoopState, num_vars: int, now, _) -> _Decision:
     """An unsafe frame: where the unknown obstacle is is unknown, so a plain stop
-    (:func:`jaxplan.realtime.stop_plan`, no backing away, no optimiser) from this frame's state,
+    (:func:`jaxplan.realtime.plain_stop`, no backing away, no optimiser) from this frame's state,
     starting now (it needs no optimisation, so no latency budget); the archive is kept."""
     cfg, dtype = loop.config, loop.robot.dtype
     t, q, qd, qdd = now
-    halt = stop_plan(loop.robot, q, qd, qdd, cfg.num_segments, cfg.replan.limit_scale)
+    halt = plain_stop(loop.robot, q, qd, qdd, cfg.num_segments, cfg.replan.limit_scale, brake=cfg.fallback_brake)
     return _Decision(plan=halt, plan_t0=t, archive_x=state.archive_x, archive_valid=state.archive_valid,
                      feasible=jnp.asarray(False), x=jnp.zeros((num_vars,), dtype),
                      F=jnp.full((3,), jnp.nan, dtype), evaluations=jnp.asarray(0, jnp.int32),

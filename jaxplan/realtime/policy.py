@@ -11,6 +11,7 @@ import jax.numpy as jnp
 
 from jaxplan import planner
 from jaxplan import trajectory as tr
+from jaxplan.brake import brake_plan
 from jaxplan.robot import NUM_JOINTS, Robot
 
 Array = jax.Array
@@ -208,18 +209,31 @@ def fallback_score(problem: planner.ReplanProblem, plan: tr.Plan, offset=0.0,
 
 
 def fallback_plan(problem: planner.ReplanProblem, num_segments: int, limit_scale=1.0,
-                  steps=(0.0, 0.1, 0.2, 0.35), closing_speed=_CLOSING) -> tuple[tr.Plan, Array]:
+                  steps=(0.0, 0.1, 0.2, 0.35), closing_speed=_CLOSING, brake=False) -> tuple[tr.Plan, Array]:
     """The safe fallback when the optimiser found nothing feasible (see :func:`fallback_choice`).
 
     Returns:
         ``(plan, smallest predicted clearance of the chosen candidate (m))``.
     """
-    plan, clear, _ = fallback_choice(problem, num_segments, limit_scale, steps, closing_speed)
+    plan, clear, _ = fallback_choice(problem, num_segments, limit_scale, steps, closing_speed, brake)
     return plan, clear
 
 
+def plain_stop(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, brake=False, **jerk) -> tr.Plan:
+    """A stop to rest with no backing away: :func:`stop_plan`, or with ``brake`` (a traced bool;
+    used only where ``num_segments >= 3``) the jerk-limited brake (:func:`jaxplan.brake.brake_plan`)
+    where it is within the limits and stops sooner. ``jerk``: ``qddd`` and ``jerk_jump`` of both."""
+    stop = stop_plan(robot, q, qd, qdd, num_segments, limit_scale, **jerk)
+    if num_segments < 3 or brake is False:
+        return stop
+    fast, T, ok = brake_plan(robot, q, qd, qdd, num_segments, limit_scale, **jerk)
+    use = brake & ok & (T < stop.durations[0])
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(use, a, b), fast, stop)
+
+
 def fallback_choice(problem: planner.ReplanProblem, num_segments: int, limit_scale=1.0,
-                    steps=(0.0, 0.1, 0.2, 0.35), closing_speed=_CLOSING) -> tuple[tr.Plan, Array, Array]:
+                    steps=(0.0, 0.1, 0.2, 0.35), closing_speed=_CLOSING,
+                    brake=False) -> tuple[tr.Plan, Array, Array]:
     """The safe fallback when the optimiser found nothing feasible: stop, backing away if that helps.
 
     Candidates are :func:`stop_plan` (decelerate to rest within the limits) with the rest point
@@ -229,7 +243,11 @@ def fallback_choice(problem: planner.ReplanProblem, num_segments: int, limit_sca
     from where it is now). Each is scored by :func:`fallback_score` (closeness to the forecast,
     soon weighing most, and the robot's own closing speed near an obstacle); the least scored
     wins (a plain stop on ties). A plain stop is what the paper's strategy implies; an obstacle
-    that comes *to* a stopped robot (a reaching hand) needs the robot to make room.
+    that comes *to* a stopped robot (a reaching hand) needs the robot to make room. With
+    ``brake`` (a traced bool, used where ``num_segments >= 3``;
+    :attr:`jaxplan.realtime.Config.fallback_brake`) the
+    jerk-limited brake (:func:`jaxplan.brake.brake_plan`, the shortest stop, up to 1.9 times
+    shorter than the quintic) is one more candidate where it is within the limits.
 
     Returns:
         ``(plan, smallest predicted clearance of the chosen candidate (m), its score)``.
@@ -262,6 +280,14 @@ def fallback_choice(problem: planner.ReplanProblem, num_segments: int, limit_sca
         return plan, clear, score
 
     plans, clear, score = jax.vmap(cand)(offsets, carry)
+    if num_segments >= 3 and brake is not False:
+        fast, _, ok = brake_plan(robot, q, qd, qdd, num_segments, limit_scale, **jj)
+        ok = ok & brake
+        fast_score, fast_clear = fallback_score(problem, fast, closing_speed=closing_speed)
+        # appended last: a plain stop still wins ties
+        plans = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[None]]), plans, fast)
+        clear = jnp.concatenate([clear, fast_clear[None]])
+        score = jnp.concatenate([score, jnp.where(ok, fast_score, jnp.inf)[None]])
     score = jnp.where(jnp.isnan(score), jnp.inf, score)
     i = jnp.argmin(score)
     return jax.tree_util.tree_map(lambda x: x[i], plans), clear[i], score[i]
