@@ -9,7 +9,7 @@ Public names (a contract: code outside the repository calls them):
     clearance, Obstacles     envelope-obstacle signed distance (``jaxplan.envelope``)
     enable_compile_cache     persist XLA compilations on disk (every CLI command calls it)
 Submodules imported here: robot, kinematics, geometry, envelope, dynamics. Import the others
-where needed: trajectory, objectives, prediction, moo, planner, realtime, scenarios, sim,
+where needed: trajectory, min_jerk, brake, objectives, prediction, moo, planner, realtime, scenarios, sim,
 metrics, provenance, cli.
 
 Importing jaxplan has one intended effect: :func:`jaxplan._env.configure_xla_flags` adds an XLA

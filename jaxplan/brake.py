@@ -100,8 +100,9 @@ def brake_plan(robot: Robot, q, qd, qdd, num_segments: int, limit_scale=1.0, qdd
     dtype = q.dtype
     vel, acc, jerk = (limit_scale * m for m in (robot.qd_max, robot.qdd_max, robot.qddd_max))
     qddd = jnp.zeros_like(q) if qddd is None else qddd
-    jlo = jnp.maximum(-jerk, qddd - jerk_jump * jerk)
-    jhi = jnp.minimum(jerk, qddd + jerk_jump * jerk)
+    # the jump is counted in Table 2's jerk, unscaled (as the quintic stop and the planner count it)
+    jlo = jnp.maximum(-jerk, qddd - jerk_jump * robot.qddd_max)
+    jhi = jnp.minimum(jerk, qddd + jerk_jump * robot.qddd_max)
     lo, hi, n = PHASE_GRID
     grid = jnp.geomspace(lo, hi, n).astype(dtype)
     t1, t3 = (x.reshape(-1) for x in jnp.meshgrid(grid, grid, indexing="ij"))

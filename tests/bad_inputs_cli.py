@@ -217,6 +217,8 @@ CASES += [
             "true or false"),
     _in_tmp("cli/sweep-set-fallback-retry-not-a-bool", [*SWEEP, "--set", "fallback_retry=maybe"],
             "--set fallback_retry", "true or false"),
+    _in_tmp("cli/sweep-set-fallback-brake-not-a-bool", [*SWEEP, "--set", "fallback_brake=hard"],
+            "--set fallback_brake", "true or false"),
     _in_tmp("cli/sweep-set-choice-weights-not-numbers", [*SWEEP, "--set", "choice_weights=fast"],
             "--set choice_weights", "three numbers"),
     _in_tmp("cli/sweep-set-choice-weights-two", [*SWEEP, "--set", "choice_weights=1,2"],

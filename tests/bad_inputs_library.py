@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxplan
-from jaxplan import planner, realtime, scenarios
+from jaxplan import brake, planner, realtime, scenarios
 from jaxplan import trajectory as tr
 from jaxplan.prediction import camera
 
@@ -316,6 +316,13 @@ GATE = [
             "Config.fallback_closing_speed", "finite"),
     rejects("library/config-fallback-retry-not-a-bool", lambda: realtime.Config(fallback_retry="yes"),
             "Config.fallback_retry", "a bool"),
+    rejects("library/config-fallback-brake-not-a-bool", lambda: realtime.Config(fallback_brake=1),
+            "Config.fallback_brake", "a bool"),
+    rejects("library/config-fallback-brake-two-segments", lambda: realtime.Config(fallback_brake=True, num_segments=2),
+            "Config.fallback_brake", "num_segments >= 3"),
+    rejects("library/brake-plan-two-segments",
+            lambda: brake.brake_plan(jaxplan.irb120(), jnp.zeros(6), jnp.zeros(6), jnp.zeros(6), 2),
+            "num_segments", ">= 3"),
     rejects("library/config-choice-weights-all-zero", lambda: realtime.Config(choice_weights=(0.0, 0.0, 0.0)),
             "Config.choice_weights", "not all 0"),
     rejects("library/config-choice-weights-negative", lambda: realtime.Config(choice_weights=(1.0, -1.0, 1.0)),
