@@ -4,7 +4,9 @@ AFTER/scenarios.csv``.
 
 Prints a markdown table of the outcome counts over the shared scenario indices (contact runs by
 cause, goal reached, in time where the obstacles leave, runs outside a limit, fallback frames
-and re-plans per run) and the run-by-run transitions of the contact cause.
+and re-plans per run, the robot-caused contact samples summed over the runs), the run-by-run
+transitions of the contact cause, and paired two-sided sign tests on the runs that gained or lost a robot-caused
+contact, any contact, or the goal.
 """
 
 from __future__ import annotations
@@ -26,6 +28,12 @@ COUNTS = (
     ("runs outside a Table 1/2 limit", lambda r: r["within_limits"] == "False"),
 )
 MEANS = (("fallback frames per run", "fallback_frames"), ("re-plans per run", "replans"))
+#: (label, scenarios.csv column) of the table's sum rows
+SUMS = (("robot-caused contact samples (200 Hz MuJoCo playback)", "robot_caused_contacts"),)
+#: (label, rule over one row) of the paired sign tests: runs that gained the outcome against runs that lost it
+PAIRED = (("robot-caused contact", lambda r: r["cause"] == "robot"),
+          ("any contact", lambda r: int(r["contacts"]) > 0),
+          ("goal reached", lambda r: r["arrived"] == "True"))
 
 
 def read(path) -> dict[int, dict]:
@@ -51,10 +59,27 @@ def compare(before: dict[int, dict], after: dict[int, dict]) -> str:
     for label, key in MEANS:
         b, a = (sum(float(s[i][key]) for i in shared) / len(shared) for s in (before, after))
         rows.append(f"| {label} (mean) | {b:.1f} | {a:.1f} |")
+    for label, key in SUMS:
+        rows.append(f"| {label} (sum) | {sum(int(before[i][key]) for i in shared)} | "
+                    f"{sum(int(after[i][key]) for i in shared)} |")
     moves = collections.Counter((before[i]["cause"], after[i]["cause"]) for i in shared)
     rows += ["", "Contact cause, run by run (before -> after): "
-             + ", ".join(f"{b} -> {a}: {n}" for (b, a), n in sorted(moves.items()))]
+             + ", ".join(f"{b} -> {a}: {n}" for (b, a), n in sorted(moves.items())), "", _sign_tests(before, after, shared)]
     return "\n".join(rows) + "\n"
+
+
+def _sign_tests(before: dict, after: dict, shared: list) -> str:
+    """Paired two-sided sign tests (``scipy.stats.binomtest``, p = 1/2) on the runs whose outcome
+    changed: for each of :data:`PAIRED`, the runs that gained it against those that lost it."""
+    from scipy.stats import binomtest  # noqa: PLC0415
+
+    parts = []
+    for label, rule in PAIRED:
+        gained = sum(rule(after[i]) and not rule(before[i]) for i in shared)
+        lost = sum(rule(before[i]) and not rule(after[i]) for i in shared)
+        p = binomtest(gained, gained + lost).pvalue if gained + lost else 1.0
+        parts.append(f"{label} {gained} gained / {lost} lost (p = {p:.2g})")
+    return "Paired sign tests (two-sided, on the runs that changed): " + "; ".join(parts)
 
 
 def main(argv=None) -> int:

@@ -164,7 +164,7 @@ def test_sweep_compare_counts_the_shared_scenarios(tmp_path):
 
     before = sweep_compare.read(Path(__file__).resolve().parents[1] / "results" / "sweep" / "scenarios.csv")
     after = {i: dict(before[i]) for i in range(10)}
-    after[0] = {**after[0], "cause": "none", "contacts": "0"}
+    after[0] = {**after[0], "cause": "none", "contacts": "0", "robot_caused_contacts": "0"}
     after[1] = {**after[1], "fallback_frames": str(float(after[1]["fallback_frames"]) + 10.0)}
     text = sweep_compare.compare(before, after)
     contact_before = sum(int(before[i]["contacts"]) > 0 for i in range(10))
@@ -174,5 +174,13 @@ def test_sweep_compare_counts_the_shared_scenarios(tmp_path):
     fb = [float(before[i]["fallback_frames"]) for i in range(10)]
     assert f"| fallback frames per run (mean) | {sum(fb) / 10:.1f} | {(sum(fb) + 10) / 10:.1f} |" in text
     assert f"{before[0]['cause']} -> none: 1" in text
+    robot = [int(before[i]["robot_caused_contacts"]) for i in range(10)]
+    assert (f"| robot-caused contact samples (200 Hz MuJoCo playback) (sum) | {sum(robot)} | "
+            f"{sum(robot) - robot[0]} |") in text
+    # row 0 lost its contact (and its robot-caused one, if it had one), nothing gained: p = 1
+    lost_robot = int(before[0]["cause"] == "robot")
+    assert f"robot-caused contact 0 gained / {lost_robot} lost (p = 1)" in text
+    assert f"any contact 0 gained / {int(int(before[0]['contacts']) > 0)} lost (p = 1)" in text
+    assert "goal reached 0 gained / 0 lost (p = 1)" in text
     with pytest.raises(ValueError, match="share no scenario index"):
         sweep_compare.compare(before, {999: after[0]})
