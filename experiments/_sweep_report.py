@@ -32,6 +32,21 @@ def _leave_time(sc) -> float:
     return float(k[-1] * sc.truth_dt) if k.size else 0.0
 
 
+def alarm_start(rep: dict, f, trigger_margin: float) -> int | None:
+    """The frame at which the alarm before a run's first contact began: the first frame after
+    the last one (at or before the contact) whose predicted clearance of the remaining plan was
+    at least ``trigger_margin`` (0 if none was; the contact's own frame if it came with no
+    alarm). None without a contact."""
+    t0 = rep["first_contact_t"]
+    if not rep["contacts"] or not np.isfinite(t0):
+        return None
+    pred, t = np.asarray(f.predicted_clearance, float), np.asarray(f.t, float)
+    before = np.flatnonzero(t <= t0 + 1e-9)
+    calm = before[pred[before] >= trigger_margin]
+    start = int(calm[-1] + 1) if calm.size else 0
+    return min(start, int(before[-1]) + 1) if before.size else 0
+
+
 def warning(rep: dict, f, sc, frame_rate: float, trigger_margin: float) -> tuple[float, float]:
     """How much warning the loop had of a run's first contact, and how fast the obstacles came:
     ``(alarm_s, obstacle_speed)``.
@@ -42,13 +57,10 @@ def warning(rep: dict, f, sc, frame_rate: float, trigger_margin: float) -> tuple
     fastest obstacle's true speed at the first contact (m/s). Both NaN without a contact.
     """
     t0 = rep["first_contact_t"]
-    if not rep["contacts"] or not np.isfinite(t0):
+    start = alarm_start(rep, f, trigger_margin)
+    if start is None:
         return float("nan"), float("nan")
-    pred, t = np.asarray(f.predicted_clearance, float), np.asarray(f.t, float)
-    before = np.flatnonzero(t <= t0 + 1e-9)
-    calm = before[pred[before] >= trigger_margin]
-    start = calm[-1] + 1 if calm.size else 0
-    alarm = max(t0 - start / frame_rate, 0.0) if start <= before[-1] else 0.0
+    alarm = max(t0 - start / frame_rate, 0.0)
     k = min(int(round(t0 / float(sc.truth_dt))), np.asarray(sc.obstacle_v).shape[0] - 1)
     speed = np.linalg.norm(np.asarray(sc.obstacle_v, float)[k], axis=-1)[np.asarray(sc.obstacle_mask, bool)]
     return float(alarm), float(speed.max()) if speed.size else float("nan")
@@ -151,6 +163,9 @@ def _quantiles(values, qs=(0.0, 0.01, 0.05, 0.25, 0.5, 0.75, 1.0)) -> dict:
     return {f"q{int(round(q * 100)):02d}": (float(np.quantile(v, q)) if v.size else None) for q in qs}
 
 
+quantiles = _quantiles  # the finite values' quantiles as {"q00": ..., "q50": ..., "q100": ...}
+
+
 def summarise(rows: list[dict], cfg) -> dict:
     """The sweep's outcome rates (exact counts, 95 % Wilson intervals) and distributions."""
     leaving = [r for r in rows if r["obstacles_leave"]]
@@ -200,12 +215,14 @@ COLUMNS = ("index", "obstacles", "nominal_s", "arrived", "arrival_s", "arrival_r
            "stopped_at_end", "reason")
 
 
-def write_csv(path: Path, rows: list[dict]) -> None:
+def write_csv(path: Path, rows: list[dict], extra: tuple = ()) -> None:
+    """scenarios.csv: :data:`COLUMNS`, then ``extra`` (e.g. ``--hindsight``'s)."""
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    columns = COLUMNS + tuple(extra)
+    w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k]) for k in COLUMNS})
+        w.writerow({k: (f"{r[k]:.6g}" if isinstance(r[k], float) else r[k]) for k in columns})
     provenance.write_text(path, buf.getvalue())
 
 
@@ -289,7 +306,17 @@ def markdown(s: dict, command: str) -> str:
           "Per scenario (means): " + ", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in s["per_scenario_mean"].items()),
           "", "| reason (scenarios.csv) | runs |", "|---|---|"]
     L += [f"| {why or 'clean success'} | {n} |" for why, n in s["reasons"].items()]
+    if "hindsight" in s:
+        L += ["", _hindsight_line(s["hindsight"])]
     return "\n".join(L) + "\n"
+
+
+def _hindsight_line(h: dict) -> str:
+    """summary.md's line on ``--hindsight`` (``experiments._sweep_hindsight.summarise``)."""
+    c, r, o = h["contact_runs"], h["robot_caused"], h["obstacle_caused"]
+    return (f"With hindsight ({h['rule']}): {c['avoidable']} of {c['runs']} contact runs were avoidable by a "
+            f"motion of the family ({r['avoidable']} of {r['runs']} robot-caused, {o['avoidable']} of {o['runs']} "
+            f"obstacle-caused; by the plain stop alone {c['plain_stop_avoidable']}).")
 
 
 def _warning_line(s: dict) -> str:
@@ -316,3 +343,16 @@ def print_summary(s: dict) -> None:
                  "limit_violation_runs"):
         print(f"  {name.replace('_', ' ')}: {r(name)}")
     print(f"  min distance quantiles (m): {s['min_distance_m']}")
+
+
+def valid_chunk(payload: dict) -> str | None:
+    """Why a chunk's payload is malformed (None if it is fine)."""
+    rows = payload.get("rows")
+    if not isinstance(rows, list) or not rows or not isinstance(payload.get("timing"), dict):
+        return "no rows or no timing"
+    missing = [k for k in COLUMNS if any(k not in r for r in rows)]
+    if missing:
+        return f"rows without {missing[:3]}"
+    if [r["index"] for r in rows] != payload.get("indices"):
+        return "rows and indices differ"
+    return None

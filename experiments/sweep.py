@@ -2,7 +2,7 @@
 
   jaxplan sweep --scenarios N --seed S --out DIR [--frames F] [--particles P] [--iterations I]
                 [--chunk C] [--batch-mode map|vmap|compact] [--bucket M] [--devices D]
-                [--workers W] [--sim-rate HZ]
+                [--workers W] [--sim-rate HZ] [--hindsight]
                 [--coordinator HOST:PORT --num-processes N --process-id I]
 
 Scenario i of seed S is jaxplan.scenarios.sample(fold_in(PRNGKey(S), i), 1): random start and
@@ -28,6 +28,11 @@ or computed twice; results do not depend on --chunk). Then DIR gets:
   clearance_cdf.png, arrival_ratio.png, outcomes.png   the same as pictures
   provenance.json  config, seed, versions, device, git commit
 
+--hindsight asks of every contact run whether it was avoidable: from the state at the alarm's
+first frame, the best clearance a fixed family of limit-respecting motions (stops to moved rest
+points, the brake) keeps from the obstacles' true paths over 2.5 s (jaxplan.hindsight; a lower
+bound on what hindsight allows), in three more columns and a summary line.
+
 --batch-mode compact runs a chunk in lock-step and gives the optimiser only to the scenarios
 that need it, at most --bucket per frame (the rest wait a frame: deferred_frames per scenario);
 --devices D shards each chunk over D local devices (jax.shard_map). Several processes or hosts
@@ -51,7 +56,7 @@ import jaxplan  # noqa: F401  (sets XLA flags before jax)
 import jax
 import numpy as np
 
-from experiments import _args, _chunks, _sweep_report
+from experiments import _args, _chunks, _sweep_hindsight, _sweep_report
 from experiments._log import Progress, log
 from experiments._loop_study import enable_compile_cache
 from jaxplan import provenance, realtime, scenarios, sim
@@ -60,20 +65,7 @@ from jaxplan.robot import irb120
 FRAME_RATE = 30.0
 limit_excess, warning = _sweep_report.limit_excess, _sweep_report.warning  # scenarios.csv columns (public for tests)
 #: the sweep's own computing code outside jaxplan/ (its digest must match for a chunk to be reused)
-SOURCES = tuple(str(Path(__file__).with_name(n)) for n in ("sweep.py", "_sweep_report.py"))
-
-
-def _valid_chunk(payload: dict) -> str | None:
-    """Why a chunk's payload is malformed (None if it is fine)."""
-    rows = payload.get("rows")
-    if not isinstance(rows, list) or not rows or not isinstance(payload.get("timing"), dict):
-        return "no rows or no timing"
-    missing = [k for k in _sweep_report.COLUMNS if any(k not in r for r in rows)]
-    if missing:
-        return f"rows without {missing[:3]}"
-    if [r["index"] for r in rows] != payload.get("indices"):
-        return "rows and indices differ"
-    return None
+SOURCES = tuple(str(Path(__file__).with_name(n)) for n in ("sweep.py", "_sweep_report.py", "_sweep_hindsight.py"))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -104,6 +96,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=0, help="MuJoCo check processes (0 = one per CPU core)")
     p.add_argument("--sim-rate", type=float, default=200.0, help="MuJoCo check rate (Hz)")
     p.add_argument("--float32", action="store_true", help="run the loop in float32 (default float64)")
+    p.add_argument("--hindsight", action="store_true", help="per contact run: could a limit-respecting motion from "
+                   "the alarm's first frame have kept clear of the true obstacle paths? (jaxplan.hindsight)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="a loop setting (repeatable; numbers, hold_braking, fallback_retry and fallback_brake true/false, choice_weights S1,S2,S3, evasion_steps 0,S1,..., via_rule parabola/min_jerk): one of " + ", ".join(SETTABLE)
                         + " (see jaxplan.realtime.Config; replan.* are planner.ReplanParams)")
@@ -263,6 +257,8 @@ def compute_chunk(args, cfg: realtime.Config, robot, indices: list[int], pool) -
     check_s = time.perf_counter() - t0
     rows = [_sweep_report.scenario_row(i, tr, sc, rep, robot, cfg)
             for i, (tr, sc), rep in zip(indices, singles, reports)]
+    if args.hindsight:
+        _sweep_hindsight.annotate(rows, singles, reports, cfg, pool)
     return {"indices": list(indices), "rows": rows,
             "timing": {"compile_s": compile_s, "run_s": run_s, "check_s": check_s,
                        "scenario_frames": args.chunk * cfg.num_frames}}
@@ -278,7 +274,7 @@ def _command(args) -> str:
     if args.devices > 1:
         opts["devices"] = args.devices
     words = [f"--{k} {v}" for k, v in opts.items()] + [f"--set {item}" for item in args.set]
-    return "jaxplan sweep " + " ".join(words) + (" --float32" if args.float32 else "")
+    return "jaxplan sweep " + " ".join(words) + (" --float32" if args.float32 else "") + (" --hindsight" if args.hindsight else "")
 
 
 def check_distributed(args) -> None:
@@ -327,7 +323,7 @@ def _run_chunks(args, cfg, robot, config: dict, parts: list, out: Path) -> list:
             chunks[part[0]] = _chunks.load_or_compute(
                 _chunk_path(out, part), config | {"indices": part}, args.seed,
                 lambda: compute_chunk(args, cfg, robot, part, pool), tag="sweep",
-                on_reuse=lambda: progress.skip(len(part)), validate=_valid_chunk, sources=SOURCES)
+                on_reuse=lambda: progress.skip(len(part)), validate=_sweep_report.valid_chunk, sources=SOURCES)
             done += len(part)
             progress(done)
     _barrier(args)
@@ -336,7 +332,7 @@ def _run_chunks(args, cfg, robot, config: dict, parts: list, out: Path) -> list:
     for part in parts:
         if part[0] not in chunks:
             chunks[part[0]] = _chunks.load(_chunk_path(out, part), config | {"indices": part}, args.seed, tag="sweep",
-                                           then="stopping", validate=_valid_chunk, sources=SOURCES)
+                                           then="stopping", validate=_sweep_report.valid_chunk, sources=SOURCES)
             if chunks[part[0]] is None:
                 raise RuntimeError(f"{_chunk_path(out, part)}: another process's chunk is missing or stale")
     return [_decoded(chunks[part[0]]) for part in parts]
@@ -373,18 +369,20 @@ def run(args) -> int:
         config["bucket"] = args.bucket
     if args.devices > 1:
         config["devices"] = args.devices
+    if args.hindsight:  # only then: the chunks of a sweep without it stay valid
+        config["hindsight"] = True
     parts = [list(range(i, min(i + args.chunk, args.scenarios))) for i in range(0, args.scenarios, args.chunk)]
     chunks = _run_chunks(args, cfg, robot, config, parts, out)
     if args.process_id != 0:
         log("sweep", f"process {args.process_id}: its chunks are written; process 0 writes the summary")
         return 0
     rows = [r for c in chunks for r in c["rows"]]
-    summary = _sweep_report.summarise(rows, cfg)
+    summary = _sweep_report.summarise(rows, cfg) | ({"hindsight": _sweep_hindsight.summarise(rows)} if args.hindsight else {})
     provenance.write_json(out / "summary.json", summary)
     provenance.write_json(out / "speed.json", _sweep_report.speed(chunks))
     provenance.write_json(out / "provenance.json", provenance.metadata(config, args.seed) |
                           {"command": _command(args)})
-    _sweep_report.write_csv(out / "scenarios.csv", rows)
+    _sweep_report.write_csv(out / "scenarios.csv", rows, _sweep_hindsight.COLUMNS if args.hindsight else ())
     provenance.write_text(out / "summary.md", _sweep_report.markdown(summary, _command(args)))
     _sweep_report.plots(out, rows)
     _sweep_report.print_summary(summary)

@@ -1,0 +1,127 @@
+"""``jaxplan.hindsight.escape_bound``: could a limit-respecting motion have kept clear?
+
+The escape it finds is replayed in MuJoCo (``sim.validate``: its own collision geometry and
+distances, Table 2 on finite differences) with the obstacle on its true path; the plain stop of
+the same state is hit. An obstacle already inside the arm leaves nothing avoidable; a state
+beyond the limits leaves no valid candidate. And ``jaxplan sweep --hindsight``'s columns.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxplan
+from experiments import _sweep_hindsight
+from jaxplan import hindsight, kinematics, scenarios, sim, trajectory
+
+T_HIT = 1.2  # s: when the obstacle's centre passes the resting tool
+
+
+def _crossing(speed=0.25, radius=0.05, t_hit=T_HIT):
+    """A random scenario's start, one obstacle on a straight line through the tool of a robot
+    resting there, passing it at ``t_hit``."""
+    robot = jaxplan.irb120()
+    sc = scenarios.index(scenarios.sample(jax.random.PRNGKey(3), 1, robot=robot), 0)
+    tool = np.asarray(kinematics.fk_positions(robot, sc.q_start))[-1]
+    n = sc.obstacle_p.shape[0]
+    t = np.arange(n) * sc.truth_dt
+    u = np.array([0.0, 1.0, 0.0]) * speed
+    p = np.zeros(sc.obstacle_p.shape)
+    p[:] = 10.0  # the other obstacles far away, masked
+    p[:, 0] = tool + (t - t_hit)[:, None] * u
+    v = np.zeros_like(p)
+    v[:, 0] = u
+    mask = np.zeros(sc.obstacle_mask.shape, bool)
+    mask[0] = True
+    radius = np.full(sc.obstacle_radius.shape, radius)
+    return robot, dataclasses.replace(sc, obstacle_p=jnp.asarray(p), obstacle_v=jnp.asarray(v),
+                                      obstacle_radius=jnp.asarray(radius), obstacle_mask=jnp.asarray(mask))
+
+
+@pytest.fixture(scope="module")
+def bound():
+    fn = jax.jit(lambda robot, sc, q, t0: hindsight.escape_bound(robot, sc, q, jnp.zeros(6), jnp.zeros(6), t0))
+    return fn
+
+
+def test_the_escape_keeps_clear_in_mujoco_where_the_stop_is_hit(bound):
+    robot, sc = _crossing()
+    e = bound(robot, sc, sc.q_start, 0.0)
+    assert float(e.stop_clearance) < 0 < float(e.clearance)
+    assert int(e.index) > 0
+    # replay the escape in MuJoCo from t0 = 0, at 1 kHz over the window
+    t = np.linspace(0.0, hindsight.WINDOW, 2501)
+    q, qd, qdd, qddd = (np.asarray(x) for x in trajectory.sample(e.plan, jnp.asarray(t)))
+    rep = sim.validate(sim.Trajectory(t, q, qd, qdd, qddd), sc, robot=robot)
+    assert rep.contacts == 0 and rep.min_distance > 0
+    assert rep.within_limits
+    # and Table 2 on finite differences of the positions alone
+    dt = t[1] - t[0]
+    fd_v = np.gradient(q, dt, axis=0)
+    fd_a = np.gradient(fd_v, dt, axis=0)
+    assert np.all(np.abs(fd_v) <= np.asarray(robot.qd_max) * 1.001)
+    assert np.all(np.abs(fd_a[2:-2]) <= np.asarray(robot.qdd_max) * 1.01)
+    # the plain stop, replayed the same way, is hit
+    rest = np.broadcast_to(np.asarray(sc.q_start), q.shape)
+    zero = np.zeros_like(q)
+    assert sim.validate(sim.Trajectory(t, rest, zero, zero, zero), sc, robot=robot).contacts > 0
+
+
+def test_nothing_is_avoidable_with_the_obstacle_already_inside(bound):
+    robot, sc = _crossing(speed=0.0, radius=0.12)  # resting on the tool from the start
+    e = bound(robot, sc, sc.q_start, 0.5)
+    assert float(e.clearance) < 0 and float(e.stop_clearance) < 0
+
+
+def test_a_state_beyond_the_limits_leaves_no_valid_candidate():
+    robot, sc = _crossing()
+    qd = 3.0 * robot.qd_max
+    e = hindsight.escape_bound(robot, sc, sc.q_start, qd, jnp.zeros(6), 0.0)
+    assert not bool(jnp.any(e.valid)) and float(e.clearance) == -np.inf
+
+
+def test_the_best_is_the_largest_valid_clearance_and_float32_runs(bound):
+    robot, sc = _crossing(speed=0.4)
+    e = bound(robot, sc, sc.q_start, 0.0)
+    assert float(e.clearance) >= float(e.stop_clearance)
+    assert bool(e.valid[int(e.index)])
+    robot32 = jaxplan.irb120(jnp.float32)
+    sc32 = jax.tree_util.tree_map(lambda x: x.astype(jnp.float32) if jnp.issubdtype(x.dtype, jnp.floating) else x, sc)
+    e32 = hindsight.escape_bound(robot32, sc32, sc32.q_start, jnp.zeros(6, jnp.float32), jnp.zeros(6, jnp.float32), 0.0)
+    assert e32.clearance.dtype == jnp.float32
+    assert abs(float(e32.clearance) - float(e.clearance)) < 2e-3
+
+
+class _Frames:
+    """The trace fields ``annotate`` reads, for a robot resting at ``q`` for ``n`` frames."""
+
+    def __init__(self, q, n, pred):
+        self.q, self.qd, self.qdd = (np.broadcast_to(x, (n, 6)) for x in (q, 0 * q, 0 * q))
+        self.t = np.arange(n) / 30.0
+        self.predicted_clearance = pred
+
+
+def test_sweep_columns_from_the_alarms_first_frame():
+    robot, sc = _crossing()
+    n = 45
+    pred = np.where(np.arange(n) < 6, 0.2, -0.1)  # calm until frame 5: the alarm starts at frame 6
+    trace = type("T", (), {"frames": _Frames(np.asarray(sc.q_start), n, pred)})()
+    host_sc = jax.tree_util.tree_map(np.asarray, sc)
+    rows = [{"contacts": 3, "cause": "obstacle"}, {"contacts": 0, "cause": "none"}]
+    reports = [{"contacts": 3, "first_contact_t": 1.0}, {"contacts": 0, "first_contact_t": float("nan")}]
+    cfg = jaxplan.realtime.Config()
+    _sweep_hindsight.annotate(rows, [(trace, host_sc), (trace, host_sc)], reports, cfg, _Pool())
+    direct = hindsight.escape_bound(robot, sc, sc.q_start, jnp.zeros(6), jnp.zeros(6), 6 / 30.0)
+    assert rows[0]["hindsight_clearance_m"] == pytest.approx(float(direct.clearance), abs=1e-9)
+    assert rows[0]["hindsight_avoidable"] is True
+    assert np.isnan(rows[1]["hindsight_clearance_m"]) and rows[1]["hindsight_avoidable"] is False
+    s = _sweep_hindsight.summarise(rows)
+    assert s["contact_runs"] == {"runs": 1, "avoidable": 1, "plain_stop_avoidable": 0}
+    assert s["obstacle_caused"]["avoidable"] == 1 and s["robot_caused"]["runs"] == 0
+
+
+class _Pool:
+    map = staticmethod(lambda fn, jobs: [fn(j) for j in jobs])
