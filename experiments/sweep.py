@@ -99,7 +99,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hindsight", action="store_true", help="per contact run: could a limit-respecting motion from "
                    "the alarm's first frame have kept clear of the true obstacle paths? (jaxplan.hindsight)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a loop setting (repeatable; numbers, hold_braking, fallback_retry and fallback_brake true/false, choice_weights S1,S2,S3, evasion_steps 0,S1,..., via_rule parabola/min_jerk): one of " + ", ".join(SETTABLE)
+                   help="a loop setting (repeatable; numbers, hold_braking, fallback_retry, fallback_brake, fallback_escape true/false, choice_weights S1,S2,S3, evasion_steps 0,S1,..., via_rule parabola/min_jerk): one of " + ", ".join(SETTABLE)
                         + " (see jaxplan.realtime.Config; replan.* are planner.ReplanParams)")
 
 
@@ -107,10 +107,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 SETTABLE = ("trigger_margin", "jerk_std", "velocity_decay", "accel_decay", "sigma_cap", "fallback_hysteresis",
             "fallback_velocity_decay", "fallback_closing_speed", "hold_braking", "fallback_retry", "choice_weights", "evasion_steps",
             "kf_gate", "improve_ratio", "replan.margin", "replan.k_sigma", "replan.limit_scale", "replan.self_margin",
-            "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol", "via_rule", "fallback_brake")
+            "replan.ssm_time", "replan.jerk_jump", "replan.escape_tol", "via_rule", "fallback_brake", "fallback_escape")
 
 
-_BOOLEAN = ("hold_braking", "fallback_retry", "fallback_brake")  # the settings of SETTABLE that are bools (--set hold_braking=false)
+_BOOLEAN = ("hold_braking", "fallback_retry", "fallback_brake", "fallback_escape")  # the settings of SETTABLE that are bools (--set hold_braking=false)
 _NAMES = ("via_rule",)  # the settings of SETTABLE that are names, checked by Config (--set via_rule=min_jerk)
 
 #: the settings of SETTABLE that are comma-separated numbers, and what they must be

@@ -219,6 +219,8 @@ CASES += [
             "--set fallback_retry", "true or false"),
     _in_tmp("cli/sweep-set-fallback-brake-not-a-bool", [*SWEEP, "--set", "fallback_brake=hard"],
             "--set fallback_brake", "true or false"),
+    _in_tmp("cli/sweep-set-fallback-escape-not-a-bool", [*SWEEP, "--set", "fallback_escape=maybe"],
+            "--set fallback_escape", "true or false"),
     _in_tmp("cli/sweep-set-choice-weights-not-numbers", [*SWEEP, "--set", "choice_weights=fast"],
             "--set choice_weights", "three numbers"),
     _in_tmp("cli/sweep-set-choice-weights-two", [*SWEEP, "--set", "choice_weights=1,2"],

@@ -318,6 +318,8 @@ GATE = [
             "Config.fallback_retry", "a bool"),
     rejects("library/config-fallback-brake-not-a-bool", lambda: realtime.Config(fallback_brake=1),
             "Config.fallback_brake", "a bool"),
+    rejects("library/config-fallback-escape-not-a-bool", lambda: realtime.Config(fallback_escape=1),
+            "Config.fallback_escape", "a bool"),
     rejects("library/config-fallback-brake-two-segments", lambda: realtime.Config(fallback_brake=True, num_segments=2),
             "Config.fallback_brake", "num_segments >= 3"),
     rejects("library/brake-plan-two-segments",

@@ -6,8 +6,6 @@ the same state is hit. An obstacle already inside the arm leaves nothing avoidab
 beyond the limits leaves no valid candidate. And ``jaxplan sweep --hindsight``'s columns.
 """
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -15,36 +13,17 @@ import pytest
 
 import jaxplan
 from experiments import _sweep_hindsight
-from jaxplan import hindsight, kinematics, scenarios, sim, trajectory
+from jaxplan import hindsight, sim, trajectory
+from crossing_cases import crossing as _crossing
 
-T_HIT = 1.2  # s: when the obstacle's centre passes the resting tool
 
-
-def _crossing(speed=0.25, radius=0.05, t_hit=T_HIT):
-    """A random scenario's start, one obstacle on a straight line through the tool of a robot
-    resting there, passing it at ``t_hit``."""
-    robot = jaxplan.irb120()
-    sc = scenarios.index(scenarios.sample(jax.random.PRNGKey(3), 1, robot=robot), 0)
-    tool = np.asarray(kinematics.fk_positions(robot, sc.q_start))[-1]
-    n = sc.obstacle_p.shape[0]
-    t = np.arange(n) * sc.truth_dt
-    u = np.array([0.0, 1.0, 0.0]) * speed
-    p = np.zeros(sc.obstacle_p.shape)
-    p[:] = 10.0  # the other obstacles far away, masked
-    p[:, 0] = tool + (t - t_hit)[:, None] * u
-    v = np.zeros_like(p)
-    v[:, 0] = u
-    mask = np.zeros(sc.obstacle_mask.shape, bool)
-    mask[0] = True
-    radius = np.full(sc.obstacle_radius.shape, radius)
-    return robot, dataclasses.replace(sc, obstacle_p=jnp.asarray(p), obstacle_v=jnp.asarray(v),
-                                      obstacle_radius=jnp.asarray(radius), obstacle_mask=jnp.asarray(mask))
+_bound = jax.jit(lambda robot, sc, q, t0, qd=None: hindsight.escape_bound(
+    robot, sc, q, jnp.zeros_like(q) if qd is None else qd, jnp.zeros_like(q), t0))  # one compile per dtype
 
 
 @pytest.fixture(scope="module")
 def bound():
-    fn = jax.jit(lambda robot, sc, q, t0: hindsight.escape_bound(robot, sc, q, jnp.zeros(6), jnp.zeros(6), t0))
-    return fn
+    return _bound
 
 
 def test_the_escape_keeps_clear_in_mujoco_where_the_stop_is_hit(bound):
@@ -76,10 +55,9 @@ def test_nothing_is_avoidable_with_the_obstacle_already_inside(bound):
     assert float(e.clearance) < 0 and float(e.stop_clearance) < 0
 
 
-def test_a_state_beyond_the_limits_leaves_no_valid_candidate():
+def test_a_state_beyond_the_limits_leaves_no_valid_candidate(bound):
     robot, sc = _crossing()
-    qd = 3.0 * robot.qd_max
-    e = hindsight.escape_bound(robot, sc, sc.q_start, qd, jnp.zeros(6), 0.0)
+    e = bound(robot, sc, sc.q_start, 0.0, 3.0 * robot.qd_max)
     assert not bool(jnp.any(e.valid)) and float(e.clearance) == -np.inf
 
 
@@ -88,9 +66,8 @@ def test_the_best_is_the_largest_valid_clearance_and_float32_runs(bound):
     e = bound(robot, sc, sc.q_start, 0.0)
     assert float(e.clearance) >= float(e.stop_clearance)
     assert bool(e.valid[int(e.index)])
-    robot32 = jaxplan.irb120(jnp.float32)
-    sc32 = jax.tree_util.tree_map(lambda x: x.astype(jnp.float32) if jnp.issubdtype(x.dtype, jnp.floating) else x, sc)
-    e32 = hindsight.escape_bound(robot32, sc32, sc32.q_start, jnp.zeros(6, jnp.float32), jnp.zeros(6, jnp.float32), 0.0)
+    robot32, sc32 = _crossing(speed=0.4, dtype=jnp.float32)
+    e32 = bound(robot32, sc32, sc32.q_start, jnp.float32(0.0))
     assert e32.clearance.dtype == jnp.float32
     assert abs(float(e32.clearance) - float(e.clearance)) < 2e-3
 
@@ -114,7 +91,7 @@ def test_sweep_columns_from_the_alarms_first_frame():
     reports = [{"contacts": 3, "first_contact_t": 1.0}, {"contacts": 0, "first_contact_t": float("nan")}]
     cfg = jaxplan.realtime.Config()
     _sweep_hindsight.annotate(rows, [(trace, host_sc), (trace, host_sc)], reports, cfg, _Pool())
-    direct = hindsight.escape_bound(robot, sc, sc.q_start, jnp.zeros(6), jnp.zeros(6), 6 / 30.0)
+    direct = _bound(robot, sc, sc.q_start, 6 / 30.0)
     assert rows[0]["hindsight_clearance_m"] == pytest.approx(float(direct.clearance), abs=1e-9)
     assert rows[0]["hindsight_avoidable"] is True
     assert np.isnan(rows[1]["hindsight_clearance_m"]) and rows[1]["hindsight_avoidable"] is False

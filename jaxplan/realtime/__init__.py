@@ -45,7 +45,8 @@ Public names (a contract): make_loop, Loop, LoopState, FrameInputs; run, run_bat
 batch_fn, BATCH_MODES, problem_at; (added) MESH_AXIS, compact_step, bucket_size, BUCKET_FRACTION,
 Prepared; Config, PREDICTIONS, OPTIMIZERS (an alias of
 ``jaxplan.moo.OPTIMIZERS``); Frame, Trace; choose, stop_plan, plain_stop, fallback_plan, fallback_choice, fallback_score, seed_candidates,
-SEED_DIRECTIONS, forecast_clearance, initial_plan, template_problem, improving (``choose`` is
+SEED_DIRECTIONS, forecast_clearance, initial_plan, template_problem, improving, escape_choice,
+escape_clearance, ESCAPE_STEPS, ESCAPE_WINDOW (``choose`` is
 :func:`jaxplan.planner.choose`, re-exported).
 """
 
@@ -64,6 +65,7 @@ from jaxplan.realtime.policy import (
     stop_plan,
 )
 from jaxplan.realtime.frame_step import improving
+from jaxplan.realtime.escape import ESCAPE_STEPS, ESCAPE_WINDOW, escape_choice, escape_clearance
 from jaxplan.realtime.loop import FrameInputs, Loop, LoopState, Prepared, make_loop, template_problem
 from jaxplan.realtime.compact import BUCKET_FRACTION, bucket_size, compact_step
 from jaxplan.realtime.drivers import BATCH_MODES, MESH_AXIS, batch_fn, problem_at, run, run_batch, run_timed
@@ -75,4 +77,5 @@ __all__ = [
     "Config", "PREDICTIONS", "OPTIMIZERS", "Frame", "Trace",
     "choose", "stop_plan", "plain_stop", "fallback_plan", "fallback_choice", "fallback_score", "seed_candidates", "SEED_DIRECTIONS", "forecast_clearance",
     "initial_plan", "template_problem", "improving",
+    "escape_choice", "escape_clearance", "ESCAPE_STEPS", "ESCAPE_WINDOW",
 ]

@@ -141,6 +141,12 @@ class Config:
             ``replan.limit_scale``; up to 1.9 times shorter than the quintic stop) is one more
             candidate of :func:`jaxplan.realtime.fallback_choice`, and an unsafe frame's plain stop
             (:func:`jaxplan.realtime.plain_stop`) brakes where that stops sooner.
+        fallback_escape: the fallback may escape (static bool, default False, so that the
+            default loop compiles to the program it was before the option): where the
+            fallback's own choice is forecast to be hit within 2.5 s, the best of a wider family
+            of stops (rest points moved up to 1 rad along each joint axis and away from the
+            obstacle; :func:`jaxplan.realtime.escape_choice`) is taken if it is forecast to keep
+            clear, and an escape is kept while it is (:mod:`jaxplan.realtime.escape`).
         meas_std: the KF model's own measurement std (m), used only for a frame that brings no
             covariance; the loop's inputs always carry the camera's depth-dependent ``R``
             (:func:`jaxplan.prediction.camera.measurement_covs`), so the loop does not read it.
@@ -155,7 +161,7 @@ class Config:
             ``velocity_decay``, ``accel_decay`` or ``sigma_cap`` not finite and >= 0 (a NaN
             trigger margin switches avoidance off); ``improve_ratio`` not a number >= 1 (or
             inf); a ``via_rule`` not in :data:`jaxplan.trajectory.VIA_RULES`; ``hold_braking``,
-            ``fallback_retry`` or ``fallback_brake`` not a bool (``fallback_brake`` True needs
+            ``fallback_retry``, ``fallback_brake`` or ``fallback_escape`` not a bool (``fallback_brake`` True needs
             ``num_segments >= 3``); ``opt`` not None or the optimiser's ``Params``. The traced fields are checked only where concrete (a study may vmap
             over them).
     """
@@ -196,6 +202,7 @@ class Config:
     improve_period: int = static_field(15)
     via_rule: str = static_field("parabola")
     fallback_brake: Any = False
+    fallback_escape: bool = static_field(False)
 
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
@@ -223,6 +230,8 @@ class Config:
             raise bad_value("Config.improve_ratio", r, "a real number >= 1 (static; inf: no re-plans to arrive sooner)")
         if not isinstance(self.warm_start, (bool, np.bool_)):
             raise bad_value("Config.warm_start", self.warm_start, "a bool")
+        if not isinstance(self.fallback_escape, (bool, np.bool_)):
+            raise bad_value("Config.fallback_escape", self.fallback_escape, "a bool (static)")
         if self.via_rule not in VIA_RULES:
             raise bad_value("Config.via_rule", self.via_rule, "one of " + ", ".join(map(repr, VIA_RULES)))
         self._check_traced()

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 from jaxplan import envelope, moo, planner
 from jaxplan import trajectory as tr
 from jaxplan.prediction import kalman
+from jaxplan.realtime.escape import escape_choice, escape_clearance
 from jaxplan.realtime.policy import fallback_choice, fallback_score, plain_stop, seed_candidates
 
 if TYPE_CHECKING:  # annotations only (loop imports this module)
@@ -249,6 +250,8 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
     # hysteresis factor: replaced every frame, a stop never gets past its first frame
     old_score, _ = fallback_score(fb_problem, state.plan, offset=t - state.plan_t0, closing_speed=closing)
     keep_old = ~feasible & state.fallback & (old_score <= cfg.fallback_hysteresis * stop_score)
+    if cfg.fallback_escape:
+        stop, keep_old = _escape(loop, fb_problem, state, t, stop, keep_old, feasible)
     stop = _pick(keep_old, state.plan, stop)
     kept = improve & ~feasible
     stop = _pick(kept, state.plan, stop)
@@ -261,6 +264,22 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
     return _Decision(plan=plan, plan_t0=jnp.where(keep_old, state.plan_t0, t), archive_x=archive_x, archive_valid=archive_valid,
                      feasible=feasible, x=x, F=F[i], evaluations=opt_trace.evaluations[-1].astype(jnp.int32),
                      fallback=~feasible & ~kept, kept=kept)
+
+
+def _escape(loop: Loop, fb_problem, state: LoopState, t, stop, keep_old, feasible):
+    """``Config.fallback_escape`` (:mod:`jaxplan.realtime.escape`). Only where the fallback's new
+    choice ``stop`` is forecast to be hit within the window: a fallback in progress that is
+    forecast to keep clear is kept; else the best escape, where it is forecast to keep clear,
+    replaces ``stop`` (whatever the hysteresis). Elsewhere nothing changes.
+    Returns ``(stop, keep_old)``."""
+    cfg = loop.config
+    esc, esc_clear = escape_choice(fb_problem, cfg.num_segments, cfg.replan.limit_scale)
+    old_clear = escape_clearance(fb_problem, state.plan, offset=t - state.plan_t0)
+    hit = escape_clearance(fb_problem, stop) <= 0
+    keep_clear = hit & ~feasible & state.fallback & (old_clear > 0)
+    take = hit & ~keep_clear & (esc_clear > 0)
+    stop = _pick(take, esc, stop)
+    return stop, (keep_old & ~take) | keep_clear
 
 
 def _sooner_rows(problem: planner.ReplanProblem, T) -> Array:
