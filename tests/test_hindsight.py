@@ -102,3 +102,22 @@ def test_sweep_columns_from_the_alarms_first_frame():
 
 class _Pool:
     map = staticmethod(lambda fn, jobs: [fn(j) for j in jobs])
+
+
+def test_the_table_counts_what_the_sweep_summarised():
+    """``experiments.sweep_hindsight`` on the committed held-out CSV agrees with the sweep's own
+    summary.json (written by another function from the rows before they became CSV)."""
+    import json
+    from pathlib import Path
+
+    from experiments import sweep_hindsight
+
+    folder = Path(__file__).resolve().parents[1] / "results" / "sweep_gpu_h200_hindsight"
+    rows = sweep_hindsight.load(folder / "scenarios.csv")
+    s = json.loads((folder / "summary.json").read_text())["hindsight"]
+    text = sweep_hindsight.table(rows)
+    assert f"Of {s['contact_runs']['runs']} contact runs: {s['contact_runs']['avoidable']} avoidable" in text
+    assert f"| robot-caused, avoidable with hindsight | {s['robot_caused']['avoidable']} |" in text
+    assert f"| obstacle-caused, not avoidable with hindsight | {s['obstacle_caused']['runs'] - s['obstacle_caused']['avoidable']} |" in text
+    with pytest.raises(ValueError, match="--hindsight"):
+        sweep_hindsight.load(folder.parent / "sweep_gpu_h200_brake_off" / "scenarios.csv")
