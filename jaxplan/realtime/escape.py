@@ -10,8 +10,9 @@ forecast obstacle, carried on along the motion or turned back; a candidate count
 keep Table 2's rate limits (times ``limit_scale``) and the joint ranges, and it is judged by one
 number, its smallest forecast clearance over :data:`ESCAPE_WINDOW` (the obstacle radii inflated
 by ``k_sigma`` sigma, the self-clearance less ``self_margin``: :func:`forecast_clearance`). The
-loop takes the best escape only when it is forecast to keep clear (> 0) and the fallback's own
-choice is not; an escape in progress is kept while it is still forecast to keep clear.
+loop acts only where the fallback's own choice is forecast to be hit within the window: a
+fallback in progress that is forecast to keep clear is then kept, and otherwise the best escape
+is taken where it is forecast to keep clear (> 0).
 """
 
 from __future__ import annotations
