@@ -54,8 +54,9 @@ def test_escape_clearance_is_the_smallest_clearance_over_the_window(case):
     s = np.linspace(0.0, realtime.ESCAPE_WINDOW, 51)
     q = np.asarray(trajectory.sample(esc, jnp.asarray(s))[0])
     p, _ = scenarios.obstacle_state(sc, jnp.asarray(s))
-    obs = [envelope.Obstacles.spheres(p[i], sc.obstacle_radius, sc.obstacle_mask) for i in range(len(s))]
-    direct = min(float(jaxplan.clearance(robot, q[i], obs[i])) for i in range(len(s)))
+    obs = envelope.Obstacles(a=p, b=p, radius=jnp.broadcast_to(sc.obstacle_radius, p.shape[:-1]),
+                             mask=jnp.broadcast_to(sc.obstacle_mask, p.shape[:-1]))
+    direct = float(jnp.min(jax.vmap(lambda qi, oi: jaxplan.clearance(robot, qi, oi))(jnp.asarray(q), obs)))
     self_c = float(np.min(np.asarray(envelope.self_clearance(robot, q)))) - float(problem.params.self_margin)
     # the forecast's linear interpolation between its 0.125 s points against the Hermite truth: < 1 mm
     np.testing.assert_allclose(float(clear), min(direct, self_c), atol=1e-3)
@@ -65,11 +66,16 @@ def test_escape_clearance_is_the_smallest_clearance_over_the_window(case):
     assert abs(float(realtime.escape_clearance(later, esc, offset=1 / 30)) - float(clear)) < 0.01
 
 
-def test_eager_equals_jit_and_float32_runs(case):
+def test_eager_equals_jit(case):
     robot, sc, problem, esc, clear = case
     with jax.disable_jit():
         eager = realtime.escape_clearance(problem, esc)
     np.testing.assert_allclose(float(eager), float(clear), rtol=1e-9)
+
+
+@pytest.mark.slow  # a float32 compile of the escape family (about 25 s here)
+def test_float32_finds_the_same_escape(case):
+    robot, sc, problem, esc, clear = case
     r32, sc32 = crossing(dtype=jnp.float32)
     p32 = _problem(r32, sc32)
     plan32, clear32 = _choose(p32, 3, 0.9)

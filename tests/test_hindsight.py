@@ -61,11 +61,17 @@ def test_a_state_beyond_the_limits_leaves_no_valid_candidate(bound):
     assert not bool(jnp.any(e.valid)) and float(e.clearance) == -np.inf
 
 
-def test_the_best_is_the_largest_valid_clearance_and_float32_runs(bound):
+def test_the_best_is_the_largest_valid_clearance(bound):
     robot, sc = _crossing(speed=0.4)
     e = bound(robot, sc, sc.q_start, 0.0)
     assert float(e.clearance) >= float(e.stop_clearance)
     assert bool(e.valid[int(e.index)])
+
+
+@pytest.mark.slow  # a float32 compile of the family (about 14 s here)
+def test_float32_finds_the_same_bound(bound):
+    robot, sc = _crossing(speed=0.4)
+    e = bound(robot, sc, sc.q_start, 0.0)
     robot32, sc32 = _crossing(speed=0.4, dtype=jnp.float32)
     e32 = bound(robot32, sc32, sc32.q_start, jnp.float32(0.0))
     assert e32.clearance.dtype == jnp.float32
