@@ -127,3 +127,11 @@ def test_the_table_counts_what_the_sweep_summarised():
     assert f"| obstacle-caused, not avoidable with hindsight | {s['obstacle_caused']['runs'] - s['obstacle_caused']['avoidable']} |" in text
     with pytest.raises(ValueError, match="--hindsight"):
         sweep_hindsight.load(folder.parent / "sweep_gpu_h200_brake_off" / "scenarios.csv")
+
+
+def test_the_table_command_rejects_bad_arguments(tmp_path, capsys):
+    from experiments import sweep_hindsight
+
+    assert sweep_hindsight.main([]) == 2
+    assert sweep_hindsight.main([str(tmp_path / "missing.csv")]) == 2
+    assert "usage" in capsys.readouterr().err
