@@ -1,12 +1,14 @@
-"""Two sweeps compared on the scenarios they share (same seed, e.g. a full run and a shorter
+"""Sweeps compared on the scenarios they share (same seed, e.g. a full run and a shorter
 rerun after a change): ``python -m experiments.sweep_compare BEFORE/scenarios.csv
-AFTER/scenarios.csv``.
+AFTER/scenarios.csv [MORE/scenarios.csv ...] [--names N1 N2 ...]``.
 
 Prints a markdown table of the outcome counts over the shared scenario indices (contact runs by
 cause, goal reached, in time where the obstacles leave, runs outside a limit, fallback frames
 and re-plans per run, the robot-caused contact samples summed over the runs), the run-by-run
 transitions of the contact cause, and paired two-sided sign tests on the runs that gained or lost a robot-caused
-contact, any contact, or the goal.
+contact, any contact, or the goal. With more than two sweeps: one column per sweep (headed by
+``--names``, default each CSV's folder name) and the sign tests of every later sweep against the
+first; no transitions.
 """
 
 from __future__ import annotations
@@ -48,24 +50,49 @@ def compare(before: dict[int, dict], after: dict[int, dict]) -> str:
     Raises:
         ValueError: the two share no scenario index.
     """
-    shared = sorted(set(before) & set(after))
-    if not shared:
-        raise ValueError("the two scenarios.csv share no scenario index (different --scenarios ranges?)")
+    shared = _shared([before, after], "the two")
     rows = [f"Over the {len(shared)} scenarios both sweeps ran (indices {shared[0]}-{shared[-1]}):", "",
-            "| outcome | before | after |", "|---|---|---|"]
-    for label, rule in COUNTS:
-        rows.append(f"| {label} | {sum(map(rule, (before[i] for i in shared)))} | "
-                    f"{sum(map(rule, (after[i] for i in shared)))} |")
-    for label, key in MEANS:
-        b, a = (sum(float(s[i][key]) for i in shared) / len(shared) for s in (before, after))
-        rows.append(f"| {label} (mean) | {b:.1f} | {a:.1f} |")
-    for label, key in SUMS:
-        rows.append(f"| {label} (sum) | {sum(int(before[i][key]) for i in shared)} | "
-                    f"{sum(int(after[i][key]) for i in shared)} |")
+            *_table([before, after], ["before", "after"], shared)]
     moves = collections.Counter((before[i]["cause"], after[i]["cause"]) for i in shared)
     rows += ["", "Contact cause, run by run (before -> after): "
              + ", ".join(f"{b} -> {a}: {n}" for (b, a), n in sorted(moves.items())), "", _sign_tests(before, after, shared)]
     return "\n".join(rows) + "\n"
+
+
+def compare_many(sweeps: list[dict[int, dict]], names: list[str]) -> str:
+    """Two or more sweeps side by side over the indices all of them hold: one column per sweep,
+    headed by ``names``, and the paired sign tests of every later sweep against the first.
+
+    Raises:
+        ValueError: fewer than two sweeps, not one name per sweep, or no index they all hold.
+    """
+    if len(sweeps) < 2 or len(names) != len(sweeps):
+        raise ValueError(f"need two or more sweeps and one name each, got {len(sweeps)} sweeps and {len(names)} names")
+    shared = _shared(sweeps, f"the {len(sweeps)}")
+    rows = [f"Over the {len(shared)} scenarios all {len(sweeps)} sweeps ran (indices {shared[0]}-{shared[-1]}):",
+            "", *_table(sweeps, names, shared), ""]
+    rows += [f"{name} against {names[0]}: " + _sign_tests(sweeps[0], s, shared) for name, s in zip(names[1:], sweeps[1:])]
+    return "\n".join(rows) + "\n"
+
+
+def _shared(sweeps: list[dict], what: str) -> list[int]:
+    shared = sorted(set.intersection(*(set(s) for s in sweeps)))
+    if not shared:
+        raise ValueError(f"{what} scenarios.csv share no scenario index (different --scenarios ranges?)")
+    return shared
+
+
+def _table(sweeps: list[dict], names: list[str], shared: list[int]) -> list[str]:
+    """The markdown table's lines: one column per sweep."""
+    rows = ["| outcome | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for label, rule in COUNTS:
+        rows.append(f"| {label} | " + " | ".join(str(sum(map(rule, (s[i] for i in shared)))) for s in sweeps) + " |")
+    for label, key in MEANS:
+        rows.append(f"| {label} (mean) | " + " | ".join(
+            f"{sum(float(s[i][key]) for i in shared) / len(shared):.1f}" for s in sweeps) + " |")
+    for label, key in SUMS:
+        rows.append(f"| {label} (sum) | " + " | ".join(str(sum(int(s[i][key]) for i in shared)) for s in sweeps) + " |")
+    return rows
 
 
 def _sign_tests(before: dict, after: dict, shared: list) -> str:
@@ -84,13 +111,23 @@ def _sign_tests(before: dict, after: dict, shared: list) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m experiments.sweep_compare", description=__doc__.split("\n\n")[0])
-    p.add_argument("before", type=Path, help="the first sweep's scenarios.csv")
-    p.add_argument("after", type=Path, help="the second sweep's scenarios.csv")
+    p.add_argument("csv", type=Path, nargs="+", metavar="SCENARIOS_CSV",
+                   help="two or more sweeps' scenarios.csv, the first the one the others are compared with")
+    p.add_argument("--names", nargs="+", default=None,
+                   help="column names, one per CSV (more than two CSVs; default: each CSV's folder name)")
     args = p.parse_args(argv)
-    for path in (args.before, args.after):
+    if len(args.csv) < 2:
+        p.error(f"need two or more scenarios.csv, got {len(args.csv)}")
+    for path in args.csv:
         if not path.is_file():
             p.error(f"{path}: no such file (a sweep's scenarios.csv)")
-    print(compare(read(args.before), read(args.after)), end="")
+    if args.names is not None and len(args.names) != len(args.csv):
+        p.error(f"--names needs one name per CSV ({len(args.csv)}), got {len(args.names)}")
+    sweeps = [read(path) for path in args.csv]
+    if len(sweeps) == 2 and args.names is None:
+        print(compare(*sweeps), end="")
+    else:
+        print(compare_many(sweeps, args.names or [path.parent.name for path in args.csv]), end="")
     return 0
 
 

@@ -184,3 +184,44 @@ def test_sweep_compare_counts_the_shared_scenarios(tmp_path):
     assert "goal reached 0 gained / 0 lost (p = 1)" in text
     with pytest.raises(ValueError, match="share no scenario index"):
         sweep_compare.compare(before, {999: after[0]})
+
+
+def test_sweep_compare_many_columns_are_the_pairwise_ones(tmp_path, capsys):
+    """Three sweeps side by side: every column and every sign-test line is what the two-sweep
+    comparison of that sweep against the first gives; a wrong number of names is refused, and
+    the command line takes three CSVs (and refuses one, or names of the wrong count)."""
+    from experiments import sweep_compare
+
+    base = sweep_compare.read(Path(__file__).resolve().parents[1] / "results" / "sweep" / "scenarios.csv")
+    base = {i: base[i] for i in range(12)}
+    one = {i: dict(r) for i, r in base.items()}
+    one[0] = {**one[0], "cause": "none", "contacts": "0", "robot_caused_contacts": "0"}
+    two = {i: dict(r) for i, r in base.items() if i != 11}  # the shared indices are 0-10
+    two[2] = {**two[2], "arrived": "False" if two[2]["arrived"] == "True" else "True"}
+    text = sweep_compare.compare_many([base, one, two], ["a", "b", "c"])
+    assert "Over the 11 scenarios all 3 sweeps ran (indices 0-10)" in text
+    shared = {i: base[i] for i in range(11)}
+    for name, other in (("b", one), ("c", two)):
+        pair = sweep_compare.compare(shared, {i: other[i] for i in range(11)}).splitlines()
+        col = 2 if name == "b" else 3
+        table = [line for line in text.splitlines() if line.startswith("| ") and "outcome" not in line]
+        pair_rows = [line for line in pair if line.startswith("| ") and "outcome" not in line]
+        assert [r.split(" | ")[col].strip(" |") for r in table] == [r.split(" | ")[2].strip(" |") for r in pair_rows]
+        assert f"{name} against a: " + pair[-1] in text
+    with pytest.raises(ValueError, match="one name each"):
+        sweep_compare.compare_many([base, one], ["a"])
+    paths = []
+    for k, rows in enumerate((base, one, two)):
+        path = tmp_path / f"s{k}" / "scenarios.csv"
+        path.parent.mkdir()
+        with open(path, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(base[0]))
+            w.writeheader()
+            w.writerows(rows.values())
+        paths.append(str(path))
+    assert sweep_compare.main(paths) == 0
+    assert "| outcome | s0 | s1 | s2 |" in capsys.readouterr().out
+    for bad in ([paths[0]], [*paths, "--names", "x", "y"]):
+        with pytest.raises(SystemExit) as exc:
+            sweep_compare.main(bad)
+        assert exc.value.code == 2
