@@ -129,6 +129,35 @@ def test_the_table_counts_what_the_sweep_summarised():
         sweep_hindsight.load(folder.parent / "sweep_gpu_h200_brake_off" / "scenarios.csv")
 
 
+def test_outcomes_in_another_sweep_agree_with_the_run_by_run_transitions(capsys):
+    """``sweep_hindsight.outcomes`` (the default's contact runs by hindsight class, as they ended
+    in the escape arm) against ``experiments.sweep_compare``'s transition counts of the same two
+    committed CSVs, computed by other code from the same rows."""
+    import collections
+    import re
+    from pathlib import Path
+
+    from experiments import sweep_compare, sweep_hindsight
+
+    res = Path(__file__).resolve().parents[1] / "results"
+    first, other = res / "sweep_gpu_h200_hindsight" / "scenarios.csv", res / "sweep_gpu_h200_escape" / "scenarios.csv"
+    text = sweep_hindsight.outcomes(sweep_hindsight.load(first, contact_only=False),
+                                    list(sweep_compare.read(other).values()), "escape")
+    a, b = sweep_compare.read(first), sweep_compare.read(other)
+    moves = collections.Counter((a[i]["cause"], b[i]["cause"]) for i in a)
+    for cause in ("robot", "obstacle"):
+        rows = [re.findall(r"\d+", line) for line in text.splitlines() if line.startswith(f"| {cause}-caused")]
+        assert len(rows) == 2
+        for k, end in enumerate(("none", "obstacle", "robot")):
+            assert sum(int(r[k + 1]) for r in rows) == moves[(cause, end)]
+    new = moves[("none", "obstacle")] + moves[("none", "robot")]
+    assert (f"Of the first sweep's {sum(moves[('none', e)] for e in ('none', 'obstacle', 'robot'))} contact-free runs, "
+            f"{new} have a contact in escape") in text
+    assert sweep_hindsight.main([str(first), str(other)]) == 0
+    assert "In sweep_gpu_h200_escape (1024 shared scenarios)" in capsys.readouterr().out
+    assert sweep_hindsight.main([str(first), str(res / "missing.csv")]) == 2
+
+
 def test_the_table_command_rejects_bad_arguments(tmp_path, capsys):
     from experiments import sweep_hindsight
 
