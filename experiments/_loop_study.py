@@ -8,6 +8,7 @@ Each study runs ``jaxplan.scenarios.paper_task(seed=s)`` through ``jaxplan.realt
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 
@@ -38,6 +39,9 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, seeds: int = 20) -> None:
     p.add_argument("--via-rule", default="parabola",
                    help="how plans pass their vias (Config.via_rule): " + " or ".join(trajectory.VIA_RULES)
                         + " (default parabola)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a loop setting, as for jaxplan sweep (repeatable; e.g. --set choice_weights=2,1,1 "
+                        "--set fallback_brake=true; see jaxplan sweep --help for the names)")
 
 
 def check_loop_arguments(args) -> None:
@@ -49,7 +53,9 @@ def check_loop_arguments(args) -> None:
             --latency-frames >= 0;
             --frames and --horizon-points >= 2; --horizon (s) and --sim-rate (Hz) finite and
             > 0, the MuJoCo check at least at the camera's 30 Hz; --via-rule one of
-            ``jaxplan.trajectory.VIA_RULES``.
+            ``jaxplan.trajectory.VIA_RULES``; --set as for ``jaxplan sweep`` (the via rule given
+            once, by --via-rule or by --set); values out of range by ``realtime.Config``'s checks
+            (:func:`loop_config`).
     """
     for option in ("--seeds", "--particles", "--archive", "--iterations", "--segments", "--samples"):
         _args.positive_int(option, getattr(args, option[2:].replace("-", "_")))
@@ -61,6 +67,17 @@ def check_loop_arguments(args) -> None:
     _args.float_in("--sim-rate", args.sim_rate, 30.0, math.inf, "Hz")
     if args.via_rule not in trajectory.VIA_RULES:
         raise ValueError(f"--via-rule must be one of {', '.join(trajectory.VIA_RULES)}, got {args.via_rule!r}")
+    if "via_rule" in _settings(args) and args.via_rule != "parabola":
+        raise ValueError(f"give the via rule once: --via-rule {args.via_rule} and --set via_rule=... both given")
+    _config(args)  # the --set values through Config's own checks
+
+
+def _settings(args) -> dict:
+    """``--set NAME=VALUE`` as ``{name: value}`` by the rules of ``jaxplan sweep --set`` (ValueError
+    naming the bad one; none given: ``{}``)."""
+    from experiments import sweep  # noqa: PLC0415  (sweep imports this module)
+
+    return sweep.settings(argparse.Namespace(set=list(getattr(args, "set", None) or [])))
 
 
 def loop_config(args, *, optimizer: str = "r2smmopso", prediction: str = "kf") -> realtime.Config:
@@ -70,12 +87,20 @@ def loop_config(args, *, optimizer: str = "r2smmopso", prediction: str = "kf") -
         ValueError: an option out of range (:func:`check_loop_arguments`).
     """
     check_loop_arguments(args)
-    return realtime.Config(
+    return _config(args, optimizer, prediction)
+
+
+def _config(args, optimizer: str = "r2smmopso", prediction: str = "kf") -> realtime.Config:
+    """The Config of the options and --set values (no option checks: :func:`loop_config`)."""
+    values = {"via_rule": args.via_rule} | _settings(args)
+    replan = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("replan.")}
+    cfg = realtime.Config(
         optimizer=optimizer, prediction=prediction, frame_rate=30.0, num_frames=args.frames,
         horizon=args.horizon, horizon_points=args.horizon_points, num_particles=args.particles,
         archive_size=args.archive, num_iterations=args.iterations, num_segments=args.segments,
-        num_samples=args.samples, t_min=0.15, warm_start=True,
-        replan_latency_frames=args.latency_frames, via_rule=args.via_rule)  # margins, noise, decays: Config's defaults
+        num_samples=args.samples, t_min=0.15, warm_start=True, replan_latency_frames=args.latency_frames,
+        **{k: v for k, v in values.items() if not k.startswith("replan.")})  # the rest: Config's defaults
+    return dataclasses.replace(cfg, replan=dataclasses.replace(cfg.replan, **replan)) if replan else cfg
 
 
 def enable_compile_cache() -> None:
@@ -140,9 +165,12 @@ def command_line(name: str, args) -> str:
     which only re-reads chunks, is left out: the command shown recomputes what is missing)."""
     parts = [f"jaxplan {name}"]
     for k, v in sorted(vars(args).items()):
-        if k in ("command", "_run", "report_only") or v is None or v is False:
+        if k in ("command", "_run", "report_only") or v is None or v is False or v == []:
             continue
         flag = "--" + k.replace("_", "-")
+        if isinstance(v, list):  # a repeatable option (--set): once per value
+            parts.extend(f"{flag} {item}" for item in v)
+            continue
         parts.append(flag if v is True else f"{flag} {v}" if v != "" else f"{flag} ''")
     return " ".join(parts)
 
