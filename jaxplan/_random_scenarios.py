@@ -20,7 +20,8 @@ from jaxplan.robot import Robot
 
 Array = jax.Array
 
-_MOTION_NAMES = ("line", "min_jerk_reach", "sinusoidal", "random_smooth")
+#: the motion models of :func:`jaxplan.scenarios.sample`, in the order its draw indexes them
+MOTION_NAMES = ("line", "min_jerk_reach", "sinusoidal", "random_smooth")
 
 
 def _random_configuration(key, robot: Robot, n_candidates: int = 16) -> Array:
@@ -68,12 +69,12 @@ def sample_batch(keys, robot: Robot, ts, base_cam, ranges, start_clearance, max_
             t_cross = frac * T_nom
             q_cross = trajectory.sample(plan, t_cross[None])[0][0]
             point = kinematics.fk_positions(robot, q_cross)[jax.random.randint(kp, (), 4, 7)]
-            motions = [motion.crossing(km, point, t_cross, ts, model=name) for name in _MOTION_NAMES]
-            which = jax.random.randint(jax.random.fold_in(km, 7), (), 0, len(_MOTION_NAMES))
+            motions = [motion.crossing(km, point, t_cross, ts, model=name) for name in MOTION_NAMES]
+            which = jax.random.randint(jax.random.fold_in(km, 7), (), 0, len(MOTION_NAMES))
             p = jnp.stack([m.p for m in motions])[which]
             v = jnp.stack([m.v for m in motions])[which]
             r = jax.random.uniform(kr, (), robot.dtype, r_lo, r_hi)
-            return p, v, r
+            return p, v, r, which
 
         t_w = jnp.linspace(0.0, START_WINDOW, 11).astype(robot.dtype)
         q_w = trajectory.sample(plan, t_w)[0]  # (11, 6) the nominal motion's first START_WINDOW s
@@ -86,13 +87,13 @@ def sample_batch(keys, robot: Robot, ts, base_cam, ranges, start_clearance, max_
             return jnp.min(jax.vmap(lambda q, oi: clearance(robot, q, oi))(q_w, o))
 
         def away(k):  # the first of START_TRIES draws that starts clear of the robot
-            p, v, r = jax.vmap(obstacle)(jax.random.split(k, START_TRIES))
+            p, v, r, which = jax.vmap(obstacle)(jax.random.split(k, START_TRIES))
             c = jax.vmap(start_gap)(p, r)
             ok = c >= start_clearance
             i = jnp.where(jnp.any(ok), jnp.argmax(ok), jnp.argmax(c))
-            return p[i], v[i], r[i]
+            return p[i], v[i], r[i], which[i]
 
-        p, v, r = jax.vmap(away)(jax.random.split(kobs, max_obstacles))
+        p, v, r, which = jax.vmap(away)(jax.random.split(kobs, max_obstacles))
         mask = jnp.arange(max_obstacles) < num
         kc1, kc2 = jax.random.split(kcam)
         scale = jax.random.uniform(kc1, (), robot.dtype, n_lo, n_hi)
@@ -101,6 +102,7 @@ def sample_batch(keys, robot: Robot, ts, base_cam, ranges, start_clearance, max_
             axial_c0=base_cam.axial_c0 * scale, axial_c1=base_cam.axial_c1 * scale,
             lateral_px=base_cam.lateral_px * scale, centroid_std=base_cam.centroid_std * scale,
             dropout_prob=jax.random.uniform(kc2, (), robot.dtype, d_lo, d_hi))
-        return qs, qg, jnp.swapaxes(p, 0, 1), jnp.swapaxes(v, 0, 1), r, mask, cam
+        models = jnp.where(mask, which, -1).astype(jnp.int32)  # index into MOTION_NAMES, -1: no obstacle
+        return qs, qg, jnp.swapaxes(p, 0, 1), jnp.swapaxes(v, 0, 1), r, mask, cam, models
 
     return jax.vmap(one)(keys)

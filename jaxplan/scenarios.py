@@ -24,6 +24,7 @@ reference pose.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 
 import jax
 import jax.numpy as jnp
@@ -33,7 +34,7 @@ from jaxplan._checks import bad_value
 from jaxplan._pytree import static_field
 from jaxplan import kinematics, planner, trajectory
 from jaxplan import _random_scenarios
-from jaxplan._random_scenarios import START_TRIES, START_WINDOW, sample_batch  # noqa: F401  (re-exported)
+from jaxplan._random_scenarios import MOTION_NAMES, START_TRIES, START_WINDOW, sample_batch  # noqa: F401  (re-exported)
 from jaxplan.envelope import Obstacles
 from jaxplan.prediction import camera as camera_mod
 from jaxplan.prediction import motion
@@ -337,6 +338,24 @@ def sample(key, n: int, *, max_obstacles: int = 3, duration: float = 12.0, truth
             not one with 0 <= lo <= hi < 1; ``start_clearance`` not finite and >= 0; a robot of
             the wrong type.
     """
+    return _sampled(key, n, max_obstacles, duration, truth_dt, radius, noise_scale, dropout, start_clearance,
+                    robot)[0]
+
+
+def sample_motion_models(key, n: int, **kwargs) -> np.ndarray:
+    """The motion model of each obstacle of ``sample(key, n, **kwargs)`` (same arguments and checks;
+    scenarios do not record it): ``(n, max_obstacles)`` int indices into :data:`MOTION_NAMES`, -1: none."""
+    try:
+        bound = inspect.signature(sample).bind(key, n, **kwargs)
+    except TypeError as err:
+        raise ValueError(f"sample_motion_models takes sample's arguments: {err}") from None
+    bound.apply_defaults()
+    return np.asarray(_sampled(*bound.arguments.values())[1])
+
+
+def _sampled(key, n, max_obstacles, duration, truth_dt, radius, noise_scale, dropout, start_clearance,
+             robot) -> tuple[Scenario, jax.Array]:
+    """:func:`sample`'s checks and draw -> ``(scenarios, motion model indices (n, max_obstacles))``."""
     _check_sample(key, n, max_obstacles, duration, truth_dt, radius, noise_scale, dropout, robot)
     if (isinstance(start_clearance, (bool, np.bool_))
             or not isinstance(start_clearance, (int, float, np.integer, np.floating))
@@ -345,10 +364,11 @@ def sample(key, n: int, *, max_obstacles: int = 3, duration: float = 12.0, truth
     robot = irb120() if robot is None else robot
     ts = _truth_grid(duration, truth_dt).astype(robot.dtype)
     ranges = jnp.asarray([radius, noise_scale, dropout], robot.dtype)
-    qs, qg, p, v, r, mask, cam = sample_batch(jax.random.split(key, n), robot, ts, camera_mod.kinect(dtype=robot.dtype),
-                                               ranges, jnp.asarray(start_clearance, robot.dtype), max_obstacles)
+    qs, qg, p, v, r, mask, cam, models = sample_batch(
+        jax.random.split(key, n), robot, ts, camera_mod.kinect(dtype=robot.dtype), ranges,
+        jnp.asarray(start_clearance, robot.dtype), max_obstacles)
     return Scenario(q_start=qs, q_goal=qg, obstacle_p=p, obstacle_v=v, obstacle_radius=r,
-                    obstacle_mask=mask, camera=cam, truth_dt=truth_dt, name="random")
+                    obstacle_mask=mask, camera=cam, truth_dt=truth_dt, name="random"), models
 
 
 def _check_sample(key, n, max_obstacles, duration, truth_dt, radius, noise_scale, dropout, robot) -> None:
