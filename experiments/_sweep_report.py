@@ -212,7 +212,7 @@ COLUMNS = ("index", "obstacles", "nominal_s", "arrived", "arrival_s", "arrival_r
            "arrived_in_time", "obstacles_leave", "leave_s", "contacts", "cause", "robot_caused_contacts",
            "obstacle_caused_contacts", "robot_caused_onsets", "max_approach_speed", "first_contact_t", "alarm_s", "obstacle_speed", "min_distance_m",
            "within_limits", "limit_excess", "replans", "fallbacks", "fallback_frames", "triggered_frames", "deferred_frames",
-           "stopped_at_end", "reason")
+           "stopped_at_end", "reason", "motion_models")
 
 
 def write_csv(path: Path, rows: list[dict], extra: tuple = ()) -> None:
@@ -227,7 +227,7 @@ def write_csv(path: Path, rows: list[dict], extra: tuple = ()) -> None:
 
 
 def plots(out: Path, rows: list[dict]) -> None:
-    """clearance_cdf.png, arrival_ratio.png, outcomes.png (by obstacle count)."""
+    """clearance_cdf.png, arrival_ratio.png, outcomes.png (by obstacle count and motion model)."""
     import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
@@ -263,15 +263,22 @@ OUTCOMES = ("arrived", "safe, not arrived", "obstacle-caused contact", "robot-ca
 
 
 def _outcome_bars(plt, out: Path, rows: list[dict]) -> None:
-    groups = sorted({r["obstacles"] for r in rows})
-    fig, ax = plt.subplots(figsize=(5, 3.2))
-    bottom = np.zeros(len(groups))
-    for name in OUTCOMES:
-        frac = np.array([np.mean([outcome(r) == name for r in rows if r["obstacles"] == g]) for g in groups])
-        ax.bar([str(g) for g in groups], frac, bottom=bottom, label=name)
-        bottom += frac
-    ax.set(xlabel="obstacles in the scenario", ylabel="fraction of runs", title="outcomes")
-    ax.legend(fontsize=7)
+    """outcomes.png: the outcome fractions by obstacle count, and by motion model (the runs with an
+    obstacle of that model)."""
+    models = sorted({m for r in rows for m in r["motion_models"].split("+")})
+    panels = (("obstacles in the scenario", [str(g) for g in sorted({r["obstacles"] for r in rows})],
+               lambda r, g: str(r["obstacles"]) == g),
+              ("an obstacle's motion model", models, lambda r, g: g in r["motion_models"].split("+")))
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for ax, (xlabel, groups, member) in zip(axes, panels):
+        bottom = np.zeros(len(groups))
+        for name in OUTCOMES:
+            frac = np.array([np.mean([outcome(r) == name for r in rows if member(r, g)]) for g in groups])
+            ax.bar(groups, frac, bottom=bottom, label=name)
+            bottom += frac
+        ax.set(xlabel=xlabel, ylabel="fraction of runs", title="outcomes")
+        ax.tick_params(axis="x", labelsize=7, labelrotation=15)
+    axes[0].legend(fontsize=7)
     provenance.savefig(fig, out / "outcomes.png")
     plt.close(fig)
 

@@ -24,7 +24,7 @@ or computed twice; results do not depend on --chunk). Then DIR gets:
                    limit violations (deterministic: byte-identical for the same command and code)
   speed.json       scenario-frames/s of the loop (compile apart), MuJoCo check time, the device
   scenarios.csv    one row per scenario: the outcome, the reason when a run failed, the limits it left,
-                   the warning a contact had (alarm_s) and how fast its obstacle came
+                   the warning a contact had (alarm_s), how fast its obstacle came, its motion models
   clearance_cdf.png, arrival_ratio.png, outcomes.png   the same as pictures
   provenance.json  config, seed, versions, device, git commit
 
@@ -175,12 +175,15 @@ def loop_config(args) -> realtime.Config:
     return cfg
 
 
-def scenario_batch(seed: int, indices, robot) -> scenarios.Scenario:
+def scenario_batch(seed: int, indices, robot, with_models: bool = False):
     """Scenarios ``indices`` of ``seed`` (stacked): scenario i is
-    ``sample(fold_in(PRNGKey(seed), i), 1)``, whatever the chunk it runs in."""
+    ``sample(fold_in(PRNGKey(seed), i), 1)``, whatever the chunk it runs in. ``with_models``:
+    also each one's obstacle motion models, ``"line+sinusoidal"`` (``scenarios.sample_with_models``)."""
     base = jax.random.PRNGKey(seed)
-    one = [scenarios.sample(jax.random.fold_in(base, int(i)), 1, robot=robot) for i in indices]
-    return jax.tree_util.tree_map(lambda *x: np.concatenate([np.asarray(a) for a in x]), *one)
+    drawn = [scenarios.sample_with_models(jax.random.fold_in(base, int(i)), 1, robot=robot) for i in indices]
+    batch = jax.tree_util.tree_map(lambda *x: np.concatenate([np.asarray(a) for a in x]), *[d[0] for d in drawn])
+    models = ["+".join(scenarios.MOTION_NAMES[j] for j in m[0] if j >= 0) for _, m in drawn]
+    return (batch, models) if with_models else batch
 
 
 def loop_keys(seed: int, indices) -> jax.Array:
@@ -239,7 +242,7 @@ def compute_chunk(args, cfg: realtime.Config, robot, indices: list[int], pool) -
     """
     size = len(indices)
     indices = list(indices) + [indices[-1]] * (args.chunk - size)
-    batch = scenario_batch(args.seed, indices, robot)
+    batch, models = scenario_batch(args.seed, indices, robot, with_models=True)
     batch = jax.tree_util.tree_map(lambda x: jax.numpy.asarray(x), batch)
     loop = realtime.make_loop(robot, scenarios.index(batch, 0), cfg)
     mode = (args.batch_mode, args.bucket, args.devices if args.devices > 1 else None)
@@ -255,8 +258,8 @@ def compute_chunk(args, cfg: realtime.Config, robot, indices: list[int], pool) -
     t0 = time.perf_counter()
     reports = list(pool.map(_check_one, jobs))
     check_s = time.perf_counter() - t0
-    rows = [_sweep_report.scenario_row(i, tr, sc, rep, robot, cfg)
-            for i, (tr, sc), rep in zip(indices, singles, reports)]
+    rows = [_sweep_report.scenario_row(i, tr, sc, rep, robot, cfg) | {"motion_models": m}
+            for i, (tr, sc), rep, m in zip(indices, singles, reports, models)]
     if args.hindsight:
         _sweep_hindsight.annotate(rows, singles, reports, cfg, pool)
     return {"indices": list(indices), "rows": rows,

@@ -5,10 +5,10 @@
 
 ``jaxplan sweep`` draws each obstacle's motion from one of four models (``line``,
 ``min_jerk_reach``, ``sinusoidal``, ``random_smooth``; :data:`jaxplan.scenarios.MOTION_NAMES`),
-but ``scenarios.csv`` does not say which: this draws them again
-(:func:`jaxplan.scenarios.sample_motion_models` with the sweep's scenario rule, scenario ``i`` of
-seed ``S`` from ``fold_in(PRNGKey(S), i)``; ``--float32`` for a sweep run with ``--float32``,
-whose draws are made with the float32 robot) and prints, per model, the runs with at least one
+and ``scenarios.csv`` says which in its ``motion_models`` column; for a CSV written before the
+column, this draws them again (:func:`jaxplan.scenarios.sample_with_models` with the sweep's
+scenario rule, scenario ``i`` of seed ``S`` from ``fold_in(PRNGKey(S), i)``; ``--float32`` for a
+sweep run with ``--float32``, whose draws are made with the float32 robot). It prints, per model, the runs with at least one
 obstacle of that model and the runs whose only obstacle has it: how many there are, with a
 MuJoCo contact (robot- / obstacle-caused), reaching the goal, and in time where the obstacles
 leave. With several CSVs of the same scenarios (other loop settings), one column group each.
@@ -44,7 +44,7 @@ def models_of(seed: int, indices, float32: bool = False) -> dict[int, tuple[str,
     base = jax.random.PRNGKey(seed)
     out = {}
     for i in indices:
-        m = scenarios.sample_motion_models(jax.random.fold_in(base, int(i)), 1, robot=robot)[0]
+        m = scenarios.sample_with_models(jax.random.fold_in(base, int(i)), 1, robot=robot)[1][0]
         out[int(i)] = tuple(scenarios.MOTION_NAMES[j] for j in m if j >= 0)
     return out
 
@@ -90,7 +90,10 @@ def main(argv=None) -> int:
         p.error(f"--names needs one name per CSV: {len(args.csv)} CSVs, {len(args.names)} names")
     sweeps = [_read(c) for c in args.csv]
     indices = sorted({int(r["index"]) for rows in sweeps for r in rows})
-    models = models_of(args.seed, indices, args.float32)
+    if all("motion_models" in rows[0] for rows in sweeps if rows):  # the sweep wrote them
+        models = {int(r["index"]): tuple(r["motion_models"].split("+")) for rows in sweeps for r in rows}
+    else:
+        models = models_of(args.seed, indices, args.float32)
     counts = np.bincount([len(m) for m in models.values()])
     print(f"{len(indices)} scenarios of seed {args.seed}; obstacles per scenario: "
           + ", ".join(f"{k}: {c}" for k, c in enumerate(counts) if c) + "\n")

@@ -342,15 +342,16 @@ def sample(key, n: int, *, max_obstacles: int = 3, duration: float = 12.0, truth
                     robot)[0]
 
 
-def sample_motion_models(key, n: int, **kwargs) -> np.ndarray:
-    """The motion model of each obstacle of ``sample(key, n, **kwargs)`` (same arguments and checks;
-    scenarios do not record it): ``(n, max_obstacles)`` int indices into :data:`MOTION_NAMES`, -1: none."""
+def sample_with_models(key, n: int, **kwargs) -> tuple[Scenario, np.ndarray]:
+    """:func:`sample` (same arguments and checks) and the motion model of each obstacle, which the
+    scenarios do not record: ``(n, max_obstacles)`` int indices into :data:`MOTION_NAMES`, -1: none."""
     try:
         bound = inspect.signature(sample).bind(key, n, **kwargs)
     except TypeError as err:
-        raise ValueError(f"sample_motion_models takes sample's arguments: {err}") from None
+        raise ValueError(f"sample_with_models takes sample's arguments: {err}") from None
     bound.apply_defaults()
-    return np.asarray(_sampled(*bound.arguments.values())[1])
+    sc, models = _sampled(*bound.arguments.values())
+    return sc, np.asarray(models)
 
 
 def _sampled(key, n, max_obstacles, duration, truth_dt, radius, noise_scale, dropout, start_clearance,

@@ -60,6 +60,18 @@ def test_outputs_and_their_consistency(swept):
     assert "--seed 5" in md and "--set trigger_margin=0.06" in md  # the command that reproduces it
 
 
+def test_motion_models_column_is_the_sampler_s_draw(swept):
+    """scenarios.csv's motion_models, written from the draw that made the scenarios, against the
+    draw made again by ``python -m experiments.sweep_models`` (its labels are checked against
+    the obstacles' paths in tests/test_sweep_models.py)."""
+    from experiments import sweep_models
+
+    rows = list(csv.DictReader((swept / "scenarios.csv").open()))
+    again = sweep_models.models_of(5, [0, 1, 2])
+    assert [tuple(r["motion_models"].split("+")) for r in rows] == [again[i] for i in (0, 1, 2)]
+    assert [len(again[i]) for i in (0, 1, 2)] == [int(r["obstacles"]) for r in rows]
+
+
 def test_limit_excess_names_the_limits_a_run_left():
     robot = jaxplan.irb120()
     ok = {"q_in_range": True, "max_abs_qd": 0.5 * np.asarray(robot.qd_max), "max_abs_qdd": np.asarray(robot.qdd_max),

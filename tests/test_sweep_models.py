@@ -1,4 +1,4 @@
-"""``scenarios.sample_motion_models`` and ``python -m experiments.sweep_models``.
+"""``scenarios.sample_with_models`` and ``python -m experiments.sweep_models``.
 
 The labels are checked against the obstacles' own paths: a ``line`` obstacle moves with constant
 acceleration (its velocity is affine in time), the other three models do not.
@@ -25,8 +25,10 @@ def _affine_residual(t, v) -> float:
 
 def test_labels_match_the_paths():
     key = jax.random.PRNGKey(11)
-    sc = scenarios.sample(key, 6)
-    models = scenarios.sample_motion_models(key, 6)
+    sc, models = scenarios.sample_with_models(key, 6)
+    plain = scenarios.sample(key, 6)
+    assert all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in
+               zip(jax.tree_util.tree_leaves(sc), jax.tree_util.tree_leaves(plain)))
     assert models.shape == (6, 3) and models.dtype.kind == "i"
     mask = np.asarray(sc.obstacle_mask)
     np.testing.assert_array_equal(models >= 0, mask)
@@ -45,9 +47,9 @@ def test_labels_match_the_paths():
 
 def test_bad_arguments():
     with pytest.raises(ValueError, match="speed"):
-        scenarios.sample_motion_models(jax.random.PRNGKey(0), 2, speed=1.0)
+        scenarios.sample_with_models(jax.random.PRNGKey(0), 2, speed=1.0)
     with pytest.raises(ValueError, match="n must be"):
-        scenarios.sample_motion_models(jax.random.PRNGKey(0), 0)
+        scenarios.sample_with_models(jax.random.PRNGKey(0), 0)
 
 
 def _write(path, rows):
