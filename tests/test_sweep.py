@@ -72,6 +72,18 @@ def test_motion_models_column_is_the_sampler_s_draw(swept):
     assert [len(again[i]) for i in (0, 1, 2)] == [int(r["obstacles"]) for r in rows]
 
 
+def test_sweep_models_reads_the_column(swept, monkeypatch, capsys):
+    """Where the CSV has the column, the tool does not draw the scenarios again."""
+    from experiments import sweep_models
+
+    def no_redraw(*a, **k):
+        raise AssertionError("drew the scenarios again")
+
+    monkeypatch.setattr(sweep_models, "models_of", no_redraw)
+    assert sweep_models.main([str(swept / "scenarios.csv"), "--seed", "5"]) == 0
+    assert "| line | any obstacle |" in capsys.readouterr().out
+
+
 def test_limit_excess_names_the_limits_a_run_left():
     robot = jaxplan.irb120()
     ok = {"q_in_range": True, "max_abs_qd": 0.5 * np.asarray(robot.qd_max), "max_abs_qdd": np.asarray(robot.qdd_max),
