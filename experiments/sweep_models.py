@@ -94,6 +94,10 @@ def main(argv=None) -> int:
         models = {int(r["index"]): tuple(r["motion_models"].split("+")) for rows in sweeps for r in rows}
     else:
         models = models_of(args.seed, indices, args.float32)
+        wrong = [i for rows in sweeps for r in rows if len(models[i := int(r["index"])]) != int(r["obstacles"])]
+        if wrong:  # the draw is not the sweep's: another seed, or float32 against float64
+            p.error(f"the scenarios drawn with --seed {args.seed}{' --float32' if args.float32 else ''} do not have "
+                    f"the CSV's obstacle counts (first at index {wrong[0]}): give the sweep's --seed and --float32")
     counts = np.bincount([len(m) for m in models.values()])
     print(f"{len(indices)} scenarios of seed {args.seed}; obstacles per scenario: "
           + ", ".join(f"{k}: {c}" for k, c in enumerate(counts) if c) + "\n")

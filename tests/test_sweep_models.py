@@ -65,7 +65,7 @@ def test_table_counts_the_runs(tmp_path, capsys):
     robot = irb120(jax.numpy.float64)
     sc = sweep.scenario_batch(seed, idx, robot)
     np.testing.assert_array_equal([len(models[i]) for i in idx], np.asarray(sc.obstacle_mask).sum(axis=1))
-    rows = [{"index": i, "contacts": 3 * (i % 2), "cause": "robot" if i == 1 else "obstacle" if i == 3 else "none",
+    rows = [{"index": i, "obstacles": len(models[i]), "contacts": 3 * (i % 2), "cause": "robot" if i == 1 else "obstacle" if i == 3 else "none",
              "arrived": str(i == 0), "obstacles_leave": str(i < 2), "arrived_in_time": str(i == 0)} for i in idx]
     _write(tmp_path / "scenarios.csv", rows)
     assert sweep_models.main([str(tmp_path / "scenarios.csv"), "--seed", str(seed), "--names", "a"]) == 0
@@ -89,3 +89,39 @@ def test_refusals(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         sweep_models.main([str(tmp_path / "s.csv"), "--seed", "1", "--names", "a", "b"])
     assert e.value.code == 2 and "--names" in capsys.readouterr().err
+
+
+def test_wrong_seed_is_refused(tmp_path, capsys):
+    """A CSV's obstacle counts that the redraw does not reproduce (another --seed) exit 2."""
+    models = sweep_models.models_of(7, range(6))
+    rows = [{"index": i, "obstacles": len(models[i]), "contacts": 0, "cause": "none", "arrived": "True",
+             "obstacles_leave": "False", "arrived_in_time": "False"} for i in range(6)]
+    _write(tmp_path / "s.csv", rows)
+    assert sweep_models.main([str(tmp_path / "s.csv"), "--seed", "7"]) == 0
+    capsys.readouterr()
+    other = sweep_models.models_of(8, range(6))
+    assert any(len(other[i]) != len(models[i]) for i in range(6))  # else this case could not fail
+    with pytest.raises(SystemExit) as e:
+        sweep_models.main([str(tmp_path / "s.csv"), "--seed", "8"])
+    assert e.value.code == 2 and "--seed" in capsys.readouterr().err
+
+
+def test_table3_set_reaches_the_config():
+    """``table3 --set`` gives the Config that realtime.Config builds from the same values."""
+    import argparse
+    import dataclasses
+
+    from experiments import _loop_study, table3
+    from jaxplan import realtime
+
+    p = argparse.ArgumentParser()
+    table3.add_arguments(p)
+    args = p.parse_args(["--set", "choice_weights=2,1,1", "--set", "fallback_brake=true",
+                         "--set", "replan.ssm_time=0.2"])
+    cfg = _loop_study.loop_config(args)
+    plain = _loop_study.loop_config(p.parse_args([]))
+    want = dataclasses.replace(plain, choice_weights=(2.0, 1.0, 1.0), fallback_brake=True,
+                               replan=dataclasses.replace(plain.replan, ssm_time=0.2))
+    assert cfg == want and cfg != plain
+    assert isinstance(want, realtime.Config)
+    assert "--set choice_weights=2,1,1 --set fallback_brake=true" in _loop_study.command_line("table3", args)
