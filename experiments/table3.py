@@ -269,8 +269,8 @@ the paper:
   smoothed one, and always feasible where it is compared. The improvement percentages therefore measure
   R2SMMOPSO against that rule, with small optimiser sizes (see above).
 * **The chosen plan.** After optimisation we execute the archive member nearest the ideal point
-  (normalised Tchebycheff, equal weights), which trades the three objectives; the paper does not
-  state its choice rule.
+  (normalised Tchebycheff with the loop's `choice_weights`, by default (2, 1, 1): time counts
+  twice), which trades the three objectives; the paper does not state its choice rule.
 """
 
 

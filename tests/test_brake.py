@@ -148,3 +148,19 @@ def test_the_brake_is_a_fallback_candidate_and_a_plain_stop(robot):
     off = realtime.plain_stop(robot, problem.q0, problem.qd0, problem.qdd0, 3, 0.9, brake=jnp.asarray(False))
     quintic = realtime.stop_plan(robot, problem.q0, problem.qd0, problem.qdd0, 3, 0.9)
     np.testing.assert_allclose(np.asarray(off.coeffs), np.asarray(quintic.coeffs), atol=1e-12)
+
+
+def test_the_loop_brakes_by_default_where_it_can():
+    """``Config.fallback_brake`` None (the default) is on where the brake's three phases fit
+    (``num_segments >= 3``) and off below, where an explicit True is refused; an explicit value wins."""
+    assert realtime.Config().fallback_brake is None and realtime.Config().brake_on is True
+    assert realtime.Config(num_segments=2).brake_on is False
+    assert dataclasses.replace(realtime.Config(), num_segments=1).brake_on is False
+    assert realtime.Config(fallback_brake=False).brake_on is False
+    flag = jnp.asarray(True)
+    assert realtime.Config(fallback_brake=flag).brake_on is flag
+    with pytest.raises(ValueError, match="fallback_brake"):
+        realtime.Config(fallback_brake=True, num_segments=2)
+    leaves = jax.tree_util.tree_leaves(realtime.Config())
+    assert len(leaves) == len(jax.tree_util.tree_leaves(realtime.Config(fallback_brake=False))) - 1
+    assert realtime.Config().choice_weights == (2.0, 1.0, 1.0)

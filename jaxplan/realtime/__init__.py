@@ -22,11 +22,13 @@ own :class:`FrameInputs`). Per frame ``k`` (time ``t_k = k / frame_rate``):
    (``fallback_retry``: resume as soon as a plan is found);
 6. re-plan from the current (q, qd, qdd) with the chosen optimiser (R2SMMOPSO by default),
    warm-started from the previous archive; choose the feasible archive member nearest the ideal
-   point (normalised Tchebycheff, equal weights, :func:`jaxplan.planner.choose`); the new plan
+   point (normalised Tchebycheff, weights ``Config.choice_weights``, by default time twice,
+   :func:`jaxplan.planner.choose`); the new plan
    starts at the current state, so q, qd and qdd are continuous at the splice by construction.
    If nothing feasible was found: the safe fallback (:func:`fallback_choice`: decelerate to rest
    within the limits, or brake and turn back, the rest point moved away from the obstacle where
-   that scores better against a forecast in which the obstacle keeps its velocity), flagged; a
+   that scores better against a forecast in which the obstacle keeps its velocity; with
+   ``Config.brake_on``, the default, the jerk-limited brake is one more candidate), flagged; a
    fallback in progress is kept unless a new one scores ``fallback_hysteresis`` times better.
 
 Drivers: :func:`run` is one ``lax.scan`` of ``loop.step``; the re-plan sits in a ``lax.cond``,

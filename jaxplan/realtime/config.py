@@ -86,8 +86,8 @@ class Config:
             (a stop of 1 s then always costs its whole second).
         choice_weights: the weights ``(S1, S2, S3)`` of the rule that picks the plan to execute
             from the archive (:func:`jaxplan.planner.choose`: normalised Tchebycheff, traced;
-            three finite numbers >= 0, not all 0). Equal weights pick the member nearest the
-            ideal point; a larger S1 weight prefers faster plans.
+            three finite numbers >= 0, not all 0; default ``(2, 1, 1)``). Equal weights pick the
+            member nearest the ideal point; a larger S1 weight prefers faster plans.
         opt: the optimiser's ``Params`` (default: the module's defaults).
         optimizer: a name of :data:`jaxplan.moo.OPTIMIZERS` ("r2smmopso", "mmopso", ...).
         prediction: "kf" (Kalman forecast) or "static" (obstacle held at its last measurement).
@@ -135,7 +135,8 @@ class Config:
             the paper's rule), or ``"min_jerk"``, the quintic spline of least integrated squared
             jerk (:mod:`jaxplan.min_jerk`), under which vias on one quintic give back that
             quintic, so the improving re-plan's seeds decode to the faster move it checked.
-        fallback_brake: the fallback may brake (traced bool, default False; needs
+        fallback_brake: the fallback may brake (traced bool; ``None``, the default: on where
+            ``num_segments >= 3``, off otherwise, see :attr:`brake_on`; True needs
             ``num_segments >= 3``): the jerk-limited brake of :func:`jaxplan.brake.brake_plan`
             (three phases of constant jerk using Table 2's acceleration and jerk, times
             ``replan.limit_scale``; up to 1.9 times shorter than the quintic stop) is one more
@@ -177,7 +178,7 @@ class Config:
     fallback_closing_speed: float = static_field(1e-4)
     hold_braking: Any = True
     fallback_retry: Any = True
-    choice_weights: Any = (1.0, 1.0, 1.0)
+    choice_weights: Any = (2.0, 1.0, 1.0)
     opt: Any = None
     optimizer: str = static_field("r2smmopso")
     prediction: str = static_field("kf")
@@ -201,7 +202,7 @@ class Config:
     improve_ratio: float = static_field(1.25)
     improve_period: int = static_field(15)
     via_rule: str = static_field("parabola")
-    fallback_brake: Any = False
+    fallback_brake: Any = None
     fallback_escape: bool = static_field(False)
 
     def __post_init__(self):
@@ -250,9 +251,9 @@ class Config:
                 in_range(f"Config.{name}", v, 0.0, lo_open=lo_open, unit=unit)
         for name in ("hold_braking", "fallback_retry", "fallback_brake"):
             v = getattr(self, name)
-            if _host_value(v) and (isinstance(v, str) or np.asarray(v).dtype != np.bool_):
+            if not (v is None and name == "fallback_brake") and _host_value(v) and (isinstance(v, str) or np.asarray(v).dtype != np.bool_):
                 raise bad_value(f"Config.{name}", v, "a bool (traced: a study may vmap over it)")
-        if _host_value(self.fallback_brake) and bool(np.asarray(self.fallback_brake)) and self.num_segments < 3:
+        if self.fallback_brake is not None and _host_value(self.fallback_brake) and bool(np.asarray(self.fallback_brake)) and self.num_segments < 3:
             raise bad_value("Config.fallback_brake", self.fallback_brake,
                             f"False with num_segments = {self.num_segments} (the brake has three phases: num_segments >= 3)")
         w = self.choice_weights
@@ -268,6 +269,12 @@ class Config:
         if self.opt is not None and not isinstance(self.opt, params):
             raise bad_value("Config.opt", type(self.opt),
                             f"None or a jaxplan.moo.{self.optimizer}.Params (Config.optimizer = {self.optimizer!r})")
+
+    @property
+    def brake_on(self):
+        """Whether the fallback may brake: ``fallback_brake``, or where it is ``None`` (the
+        default) ``num_segments >= 3`` (a Python bool, fixed when the loop is traced)."""
+        return self.num_segments >= 3 if self.fallback_brake is None else self.fallback_brake
 
     def optimizer_params(self):
         """The optimiser's ``Params``: ``opt``, or the optimiser module's defaults."""

@@ -245,7 +245,7 @@ def _replan(loop: Loop, state: LoopState, key, t, problem: planner.ReplanProblem
     new_plan = planner.decode(problem, x)
     closing = cfg.fallback_closing_speed  # static: a Python number, as the constant it replaced
     stop, _, stop_score = fallback_choice(fb_problem, cfg.num_segments, cfg.replan.limit_scale,
-                                          steps=cfg.evasion_steps, closing_speed=closing, brake=cfg.fallback_brake)
+                                          steps=cfg.evasion_steps, closing_speed=closing, brake=cfg.brake_on)
     # a fallback in progress is kept unless a new candidate beats what is left of it by the
     # hysteresis factor: replaced every frame, a stop never gets past its first frame
     old_score, _ = fallback_score(fb_problem, state.plan, offset=t - state.plan_t0, closing_speed=closing)
@@ -304,7 +304,7 @@ def _unsafe_stop(loop: Loop, state: LoopState, num_vars: int, now, _) -> _Decisi
     starting now (it needs no optimisation, so no latency budget); the archive is kept."""
     cfg, dtype = loop.config, loop.robot.dtype
     t, q, qd, qdd = now
-    halt = plain_stop(loop.robot, q, qd, qdd, cfg.num_segments, cfg.replan.limit_scale, brake=cfg.fallback_brake)
+    halt = plain_stop(loop.robot, q, qd, qdd, cfg.num_segments, cfg.replan.limit_scale, brake=cfg.brake_on)
     return _Decision(plan=halt, plan_t0=t, archive_x=state.archive_x, archive_valid=state.archive_valid,
                      feasible=jnp.asarray(False), x=jnp.zeros((num_vars,), dtype),
                      F=jnp.full((3,), jnp.nan, dtype), evaluations=jnp.asarray(0, jnp.int32),
