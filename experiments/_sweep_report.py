@@ -189,6 +189,8 @@ def summarise(rows: list[dict], cfg) -> dict:
         # the warning a robot-caused contact run had, and how fast its obstacle came (warning())
         "robot_caused_alarm_s": _quantiles(r["alarm_s"] for r in rows if r["cause"] == "robot"),
         "robot_caused_obstacle_speed": _quantiles(r["obstacle_speed"] for r in rows if r["cause"] == "robot"),
+        # the robot's own closing speed at its contacts (m/s; above sim.APPROACH_TOL by definition)
+        "robot_caused_approach_speed": _quantiles(r["max_approach_speed"] for r in rows if r["cause"] == "robot"),
         "per_scenario_mean": {k: float(np.mean([r[k] for r in rows])) for k in
                               ("replans", "fallbacks", "fallback_frames", "triggered_frames",
                                "deferred_frames")},
@@ -335,7 +337,8 @@ def _warning_line(s: dict) -> str:
         return ", ".join(f"{k} {v:{fmt}}" for k, v in s[key].items() if v is not None)
     return (f"Robot-caused contact runs, quantiles over runs: warning before the first contact (s) "
             f"{q('robot_caused_alarm_s', '.2f')}; the fastest obstacle's speed then (m/s) "
-            f"{q('robot_caused_obstacle_speed', '.2f')}")
+            f"{q('robot_caused_obstacle_speed', '.2f')}; the robot's own closing speed at contact (m/s) "
+            f"{q('robot_caused_approach_speed', '.3f')}")
 
 
 def print_summary(s: dict) -> None:

@@ -53,6 +53,12 @@ def test_outputs_and_their_consistency(swept):
     assert 0.0 <= lo <= k / 3 <= hi <= 1.0
     assert summary["robot_caused_contact_runs"]["count"] + summary["obstacle_caused_contact_runs"]["count"] == k
     assert summary["robot_caused_onset_runs"]["count"] <= summary["robot_caused_contact_runs"]["count"]
+    closing = [float(r["max_approach_speed"]) for r in rows if r["cause"] == "robot"]
+    qs = summary["robot_caused_approach_speed"]
+    if closing:  # written to the CSV with 6 significant digits
+        assert (qs["q00"], qs["q100"]) == pytest.approx((min(closing), max(closing)), rel=1e-5)
+    else:
+        assert (qs["q00"], qs["q100"]) == (None, None)
     speed = json.loads((swept / "speed.json").read_text())
     assert speed["scenario_frames"] == 2 * 2 * 24 and speed["scenario_frames_per_s"] > 0
     md = (swept / "summary.md").read_text()
